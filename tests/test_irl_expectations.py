@@ -1,0 +1,88 @@
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+from sb3_slamirl.irl import (
+    RandomPolicy,
+    demonstration_feature_expectations,
+    discounted_feature_sum,
+    feature_expectations,
+)
+
+
+class FixedPlan:
+    """A deterministic open-loop policy with SB3's predict: the safe shortest path."""
+
+    plan = (1, 1, 1, 1, 3, 3, 3, 3)
+
+    def __init__(self) -> None:
+        self.t = 0
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        if episode_start is not None and episode_start[0]:
+            self.t = 0
+        action = self.plan[self.t]
+        self.t += 1
+        return np.array(action), None
+
+
+def test_discounted_sum_matches_eq4_with_variable_horizon():
+    env = FeatureGridWorld()
+    result = feature_expectations(env, FixedPlan(), n_episodes=3, gamma=0.9, seed=0)
+    gammas = 0.9 ** np.arange(8)
+    expected = np.array([gammas[-1], 0.0, 0.0, gammas.sum()])
+    np.testing.assert_allclose(result.mu, expected)
+    np.testing.assert_array_equal(result.lengths, [8, 8, 8])
+    assert result.terminated.all()
+    np.testing.assert_allclose(result.stderr, 0.0, atol=1e-12)
+
+
+def test_random_policy_is_reproducible_and_vec_env_agrees():
+    env = FeatureGridWorld(max_steps=30)
+    space = env.observation_space
+    a = feature_expectations(env, RandomPolicy(space, env.action_space), n_episodes=10, gamma=0.95, seed=3)
+    b = feature_expectations(env, RandomPolicy(space, env.action_space), n_episodes=10, gamma=0.95, seed=3)
+    np.testing.assert_array_equal(a.episode_mus, b.episode_mus)
+    assert a.lengths.max() <= 30
+    assert (a.terminated == (a.lengths < 30)).all()
+    vec = DummyVecEnv([lambda: FeatureGridWorld(max_steps=30)] * 3)
+    c = feature_expectations(vec, RandomPolicy(space, env.action_space), n_episodes=7, gamma=0.95, seed=3)
+    assert c.n_episodes == 7
+    assert np.all(c.episode_mus[:, 3] <= 1 / (1 - 0.95))
+
+
+def test_demonstrations_as_trajectories_minari_episodes_or_arrays():
+    phi = np.array([[0, 0, 1, 1], [0, 0, 0, 1], [1, 0, 0, 1]], dtype=float)
+    trajectory = SimpleNamespace(
+        obs=np.arange(4), acts=np.zeros(3), infos=[{"features": row} for row in phi], terminal=True
+    )
+    episode = SimpleNamespace(
+        infos={"features": np.vstack([np.zeros(4), phi])}, terminations=np.array([False, False, True])
+    )
+    expected = discounted_feature_sum(phi, 0.5)
+    for demos in ([trajectory], [episode], [phi]):
+        result = demonstration_feature_expectations(demos, gamma=0.5)
+        np.testing.assert_allclose(result.mu, expected)
+        assert result.lengths.tolist() == [3]
+
+
+def test_bad_demonstrations_are_clear_errors():
+    with pytest.raises(ValueError, match="no demonstrations"):
+        demonstration_feature_expectations([], gamma=0.9)
+    with pytest.raises(ValueError, match="no infos"):
+        demonstration_feature_expectations(
+            [SimpleNamespace(obs=[0, 1], acts=[0], infos=None, terminal=True)], gamma=0.9
+        )
+    with pytest.raises(ValueError, match="NaN"):
+        demonstration_feature_expectations([np.array([[np.nan, 0.0]])], gamma=0.9)
+    with pytest.raises(ValueError, match="gamma"):
+        demonstration_feature_expectations([np.ones((2, 2))], gamma=1.5)
+
+
+def test_model_without_gamma_needs_explicit_gamma():
+    env = FeatureGridWorld()
+    with pytest.raises(ValueError, match="gamma"):
+        feature_expectations(env, FixedPlan(), n_episodes=1)
