@@ -1,0 +1,207 @@
+"""Regular and SLAM-safe planners: follow the global path, optionally gated by the learned Q.
+
+Both follow the same smoothed global path with the same :class:`WaypointFollower`. The
+SLAM-safe planner looks up Q(current state, action) for the path-following action; below the
+threshold the action is unsafe, so the robot stops (does not execute it) and instead executes the
+safe action best aligned with the global path, backward moves included. When that detour takes
+it more than ``replan_distance`` from the path, it replans from where it believes it is.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from sb3_slamirl.envs.map_spec import MapSpec
+from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower
+from sb3_slamirl.navigation.path import GlobalPath, plan_path
+
+
+class QModel(Protocol):
+    """What the SLAM-safe planner needs of a learned model (e.g. ``TabularQ``)."""
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        """The Q row of the observation's state, one value per tabular action."""
+        ...
+
+
+class ActionDiscretizer(Protocol):
+    """What the SLAM-safe planner needs of the Table 1 discretiser."""
+
+    def action(self, env_action: int) -> int:
+        """The tabular action (Q column) of an env action."""
+        ...
+
+
+@dataclass(frozen=True)
+class Decision:
+    """One planner decision.
+
+    :param action: the env action to execute.
+    :param preferred: the path-following action before any safety check.
+    :param safe: whether the preferred action passed the check (always True for the regular planner).
+    :param reason: a short human-readable account of the decision.
+    :param q_value: Q of the executed action, where a model was consulted.
+    :param replanned: whether the global path was replanned before this decision.
+    """
+
+    action: int
+    preferred: int
+    safe: bool
+    reason: str
+    q_value: float | None = None
+    replanned: bool = False
+
+
+class RegularPlanner:
+    """Follows the global path without any safety check.
+
+    :param map_spec: the floor plan.
+    :param goal: goal position ``(x, y)``.
+    :param actions: direction and turn of each env action.
+    :param step_length: the env's step length, metres.
+    :param waypoint_spacing: distance between waypoints on the path, metres.
+    :param heading_weight: see :class:`WaypointFollower`.
+    """
+
+    name = "regular"
+
+    def __init__(
+        self,
+        map_spec: MapSpec,
+        goal: tuple[float, float],
+        actions: ActionTable,
+        step_length: float,
+        waypoint_spacing: float = 0.5,
+        heading_weight: float = 0.5,
+    ) -> None:
+        self.map_spec = map_spec
+        self.goal = (float(goal[0]), float(goal[1]))
+        self.actions = actions
+        self.step_length = step_length
+        self.waypoint_spacing = waypoint_spacing
+        self.heading_weight = heading_weight
+        self.follower: WaypointFollower | None = None
+        self.n_replans = 0
+
+    @property
+    def path(self) -> GlobalPath:
+        """The current global path (after :meth:`plan`)."""
+        if self.follower is None:
+            raise RuntimeError("call plan(start) before using the planner")
+        return self.follower.path
+
+    def plan(self, pose: np.ndarray) -> GlobalPath:
+        """Plan the global path from ``pose`` to the goal.
+
+        :param pose: believed ``(x, y, yaw_rad)``.
+        :raises UnreachableGoalError: when no collision-free path exists.
+        """
+        path = plan_path(self.map_spec, (float(pose[0]), float(pose[1])), self.goal, self.waypoint_spacing)
+        self.follower = WaypointFollower(
+            path, self.actions, self.step_length, self.map_spec, heading_weight=self.heading_weight
+        )
+        return path
+
+    def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
+        """The action to take now.
+
+        :param observation: the env's current observation (unused without a safety check).
+        :param pose: believed ``(x, y, yaw_rad)``.
+        """
+        action = self.path_action(pose)
+        return Decision(action=action, preferred=action, safe=True, reason="follow path")
+
+    def path_action(self, pose: np.ndarray) -> int:
+        """The best path-following action, ignoring safety.
+
+        :param pose: believed ``(x, y, yaw_rad)``.
+        """
+        if self.follower is None:
+            self.plan(pose)
+        assert self.follower is not None
+        return self.follower.best(pose)
+
+
+class SlamSafePlanner(RegularPlanner):
+    """Path following gated by ``Q(s, a) >= threshold`` from a learned model.
+
+    :param map_spec: the floor plan.
+    :param goal: goal position ``(x, y)``.
+    :param actions: direction and turn of each env action.
+    :param step_length: the env's step length, metres.
+    :param model: a model with ``q_values(observation)`` (TabularQ of the expert or of IRL).
+    :param discretizer: maps env actions to the model's Q columns (``env.unwrapped.tabular_discretizer``).
+    :param threshold: Q below this is unsafe; choose it with :func:`choose_threshold`.
+    :param replan_distance: after a detour, replan when the robot believes it is farther than this from the path.
+    :param name: planner label, e.g. ``"rl"`` or ``"irl"``.
+    :param waypoint_spacing: distance between waypoints on the path, metres.
+    :param heading_weight: see :class:`WaypointFollower`.
+    """
+
+    def __init__(
+        self,
+        map_spec: MapSpec,
+        goal: tuple[float, float],
+        actions: ActionTable,
+        step_length: float,
+        model: QModel,
+        discretizer: ActionDiscretizer,
+        threshold: float,
+        replan_distance: float = 1.0,
+        name: str = "slam-safe",
+        waypoint_spacing: float = 0.5,
+        heading_weight: float = 0.5,
+    ) -> None:
+        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
+        if not np.isfinite(threshold):
+            raise ValueError(f"threshold must be finite, got {threshold}")
+        self.model = model
+        self.threshold = float(threshold)
+        self.replan_distance = replan_distance
+        self.name = name
+        self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
+        self._detoured = False
+
+    def action_q(self, observation: np.ndarray) -> np.ndarray:
+        """Q(current state, a) for every env action ``a``.
+
+        :param observation: the env's current observation.
+        """
+        return np.asarray(self.model.q_values(observation), dtype=float).ravel()[self._columns]
+
+    def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
+        """The path-following action if it is safe, else the best-aligned safe action.
+
+        :param observation: the env's current observation (its Table 1 state indexes Q).
+        :param pose: believed ``(x, y, yaw_rad)``.
+        """
+        replanned = False
+        if self.follower is None:
+            self.plan(pose)
+        elif self._detoured and self.follower.distance_to_path(pose) > self.replan_distance:
+            self.plan(pose)
+            self.n_replans += 1
+            replanned = True
+        assert self.follower is not None
+        self._detoured = False
+        ranked = self.follower.ranked(pose)
+        q = self.action_q(observation)
+        preferred = int(ranked[0])
+        if q[preferred] >= self.threshold:
+            return Decision(preferred, preferred, True, "follow path", float(q[preferred]), replanned)
+        safe = ranked[q[ranked] >= self.threshold]
+        self._detoured = True
+        if len(safe):
+            action = int(safe[0])
+            d, turn = self.actions.directions[action], self.actions.turns_deg[action]
+            reason = (
+                f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour "
+                f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
+            )
+        else:
+            action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
+            reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
+        return Decision(action, preferred, False, reason, float(q[action]), replanned)

@@ -1,0 +1,160 @@
+"""Navigation geometry, follower, threshold and SLAM-safe gate, on small hand-made floor plans."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from sb3_slamirl.envs.map_spec import MapSpec, Wall
+
+from sb3_slamirl.navigation.follower import ActionTable, Odometry, WaypointFollower, predict_poses
+from sb3_slamirl.navigation.path import (
+    UnreachableGoalError,
+    astar,
+    bezier,
+    plan_path,
+    points_free,
+    quintic_hermite,
+)
+from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.threshold import choose_threshold
+
+TURNS = np.linspace(-27, 27, 37)
+ACTIONS = ActionTable(np.repeat([1.0, -1.0], 37), np.tile(TURNS, 2))
+
+
+def _two_rooms() -> MapSpec:
+    """Two rooms joined by a doorway, with a wall the path must bend around."""
+    walls = [Wall((3.0, 0.0), (3.0, 4.0), None), Wall((6.0, 6.0), (6.0, 2.0), None)]
+    return MapSpec("two_rooms", walls, (0.0, 9.0, 0.0, 6.0), goals={"g": (8.0, 5.0)})
+
+
+def test_astar_no_corner_cutting_and_unreachable() -> None:
+    occ = np.zeros((3, 3), dtype=bool)
+    occ[0, 1] = occ[1, 0] = True
+    with pytest.raises(UnreachableGoalError):
+        astar(occ, (0, 0), (2, 2))  # the only way out of (0, 0) is a diagonal between two blocked cells
+    occ[1, 0] = False
+    assert astar(occ, (0, 0), (2, 2))[-1] == (2, 2)
+
+
+def test_path_collision_free_and_reaches_goal() -> None:
+    spec = _two_rooms()
+    path = plan_path(spec, (1.0, 1.0), (8.0, 5.0))
+    assert points_free(spec, path.points).all()
+    np.testing.assert_allclose(path.points[0], [1.0, 1.0])
+    np.testing.assert_allclose(path.points[-1], [8.0, 5.0])
+    np.testing.assert_allclose(path.waypoints[-1], [8.0, 5.0])
+    gaps = np.hypot(*np.diff(path.waypoints, axis=0).T)
+    assert gaps.max() <= 0.5 + 1e-6
+    # The walls force a detour much longer than the straight line.
+    assert path.length > 1.3 * np.hypot(7.0, 4.0)
+
+
+def test_bernstein_endpoints_and_c2_continuity() -> None:
+    spec = _two_rooms()
+    ctrl = plan_path(spec, (1.0, 1.0), (8.0, 5.0)).control_points
+    assert ctrl.shape[1:] == (6, 2) and len(ctrl) >= 2
+    for a, b in itertools.pairwise(ctrl):
+        for order in (0, 1, 2):
+            np.testing.assert_allclose(bezier(a, np.array([1.0]), order), bezier(b, np.array([0.0]), order), atol=1e-9)
+    p0, v0, a0, p1, v1, a1 = (np.array(x, dtype=float) for x in ([0, 0], [1, 2], [3, -1], [4, 1], [0, 1], [-2, 0]))
+    seg = quintic_hermite(p0, v0, a0, p1, v1, a1)
+    for t, want in ((0.0, (p0, v0, a0)), (1.0, (p1, v1, a1))):
+        for order, value in enumerate(want):
+            np.testing.assert_allclose(bezier(seg, np.array([t]), order)[0], value, atol=1e-9)
+
+
+def test_unreachable_goal_is_a_clear_error() -> None:
+    closed = MapSpec("closed", [Wall((4.0, 0.0), (4.0, 6.0), None)], (0.0, 9.0, 0.0, 6.0))
+    with pytest.raises(UnreachableGoalError, match="no collision-free path"):
+        plan_path(closed, (1.0, 1.0), (8.0, 5.0))
+    with pytest.raises(UnreachableGoalError, match="inside an inflated wall"):
+        plan_path(closed, (1.0, 1.0), (4.0, 3.0))
+
+
+def test_follower_picks_the_action_towards_the_path() -> None:
+    spec = MapSpec("open", [], (0.0, 10.0, 0.0, 4.0))
+    path = plan_path(spec, (1.0, 2.0), (9.0, 2.0))
+    follower = WaypointFollower(path, ACTIONS, 1.0, spec)
+    # Facing along the path: straight ahead.
+    assert follower.best(np.array([1.0, 2.0, 0.0])) == 18
+    # Facing 20 degrees left of the path: turn right by about as much, still forward.
+    action = follower.best(np.array([1.0, 2.0, np.radians(20.0)]))
+    assert ACTIONS.directions[action] == 1 and -27.0 <= ACTIONS.turns_deg[action] <= -13.5
+    # Moves into a wall rank last: facing the bottom wall right next to it, backing away beats going on.
+    near_wall = np.array([5.0, 0.45, -np.pi / 2])
+    best = follower.best(near_wall)
+    assert ACTIONS.directions[best] == -1
+    assert points_free(spec, predict_poses(near_wall, ACTIONS, 1.0)[best][None, :2])[0]
+
+
+def test_regular_planner_drives_odometry_to_the_goal() -> None:
+    spec = _two_rooms()
+    start = np.array([1.0, 1.0, 0.0])
+    planner = RegularPlanner(spec, (8.0, 5.0), ACTIONS, step_length=0.5)
+    odometry = Odometry(start, ACTIONS, 0.5)
+    pose = start
+    for _ in range(80):
+        if np.hypot(pose[0] - 8.0, pose[1] - 5.0) < 0.5:
+            break
+        assert spec.is_free(pose[0], pose[1])
+        pose = odometry.update(planner.act(np.zeros(1), pose).action)
+    assert np.hypot(pose[0] - 8.0, pose[1] - 5.0) < 0.5
+
+
+class _FixedQ:
+    """A Q row per state that makes big turns and forward moves unsafe, as a model might learn."""
+
+    def __init__(self, row: np.ndarray) -> None:
+        self.row = row
+
+    def q_values(self, observation: np.ndarray) -> np.ndarray:
+        return self.row
+
+
+class _Fold:
+    """Table 1's action fold: direction × |turn| bin of 1.5 degrees."""
+
+    def action(self, env_action: int) -> int:
+        direction = 0 if env_action < 37 else 1
+        return direction * 20 + min(int(abs(TURNS[env_action % 37]) / 1.5), 19)
+
+
+def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe() -> None:
+    spec = MapSpec("open", [], (0.0, 10.0, 0.0, 4.0))
+    row = np.full(40, -1.0)
+    row[20:40] = 0.5  # every backward move is safe, no forward move is
+    row[20 + 8 :] = -1.0  # ... up to 12 degrees of turn
+    planner = SlamSafePlanner(spec, (9.0, 2.0), ACTIONS, 1.0, _FixedQ(row), _Fold(), threshold=-0.2)
+    pose = np.array([3.0, 2.0, np.radians(10.0)])
+    decision = planner.act(np.zeros(1), pose)
+    assert not decision.safe and decision.preferred != decision.action
+    assert ACTIONS.directions[decision.preferred] == 1
+    assert ACTIONS.directions[decision.action] == -1 and abs(ACTIONS.turns_deg[decision.action]) < 12.0
+    # It is the best aligned of the safe actions.
+    costs = planner.follower.costs(pose)
+    safe = [a for a in range(74) if row[_Fold().action(a)] >= -0.2]
+    assert decision.action == min(safe, key=lambda a: costs[a])
+    assert decision.q_value == 0.5
+    # With the preferred action safe, it simply follows the path.
+    row[:] = 1.0
+    decision = planner.act(np.zeros(1), pose)
+    assert decision.safe and decision.action == decision.preferred
+
+
+def test_threshold_separates_synthetic_failures() -> None:
+    rng = np.random.default_rng(0)
+    q = np.concatenate([rng.normal(0.5, 0.2, 900), rng.normal(-0.6, 0.2, 100)])
+    failed = np.concatenate([np.zeros(900, bool), np.ones(100, bool)])
+    choice = choose_threshold(q, failed)
+    assert -0.4 < choice.threshold < 0.3
+    assert choice.tpr > 0.95 and choice.fpr < 0.05
+    assert choice.youden_j == pytest.approx(choice.tpr - choice.fpr)
+    assert choice.balanced_accuracy == pytest.approx((choice.youden_j + 1) / 2)
+    # Perfectly separable data: the threshold falls in the gap, and every prediction is right.
+    exact = choose_threshold(np.array([-1.0, -0.5, 0.1, 0.7]), np.array([True, True, False, False]))
+    assert exact.threshold == pytest.approx(-0.2) and exact.youden_j == 1.0
+    with pytest.raises(ValueError, match="both failing and surviving"):
+        choose_threshold(np.ones(3), np.zeros(3, bool))
