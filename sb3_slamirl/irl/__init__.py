@@ -3,6 +3,7 @@
 - :class:`LinearRewardWrapper`: reward ``w · info["features"]``, weights settable at run time.
 - :func:`feature_expectations`: μ(π) of a model by Monte Carlo (eq. 4);
   :func:`demonstration_feature_expectations`: μ_E from recorded trajectories or a dataset.
+- :func:`max_margin_step` (the paper's QP, cvxpy) and :func:`projection_step` (Abbeel and Ng): new weights.
 """
 
 from sb3_slamirl.irl.expectations import (
@@ -13,13 +14,29 @@ from sb3_slamirl.irl.expectations import (
     feature_expectations,
 )
 from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights
+from sb3_slamirl.irl.solvers import (
+    METHODS,
+    ExpertMatchedError,
+    MarginStep,
+    ProjectionStep,
+    max_margin_step,
+    projection_step,
+    solve_weights,
+)
 
 __all__ = [
+    "METHODS",
+    "ExpertMatchedError",
     "FeatureExpectations",
     "LinearRewardWrapper",
+    "MarginStep",
+    "ProjectionStep",
     "RandomPolicy",
     "check_weights",
     "demonstration_feature_expectations",
     "discounted_feature_sum",
     "feature_expectations",
+    "max_margin_step",
+    "projection_step",
+    "solve_weights",
 ]
