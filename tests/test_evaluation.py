@@ -1,0 +1,34 @@
+"""Fig. 3 statistics, table and plot of ``slamirl evaluate``."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from sb3_slamirl.evaluation import Survival, markdown_table, plot_survival
+
+
+def test_summary_intervals_and_censoring() -> None:
+    lengths = np.array([3, 5, 8, 13, 21, 34, 50, 50])
+    terminated = np.array([True] * 6 + [False] * 2)
+    s = Survival("expert", lengths, terminated, ["map1"] * 8, list(range(8))).summary(n_bootstrap=500)
+    assert s["mean"] == pytest.approx(lengths.mean())
+    lo, hi = stats.t.interval(0.95, len(lengths) - 1, loc=lengths.mean(), scale=stats.sem(lengths))
+    assert s["mean_ci"] == pytest.approx([lo, hi])
+    assert s["median"] == pytest.approx(17.0)
+    assert s["median_ci"][0] <= s["median"] <= s["median_ci"][1]
+    assert s["n_censored"] == 2
+    constant = Survival("random", np.array([4, 4]), np.array([True, True])).summary()
+    assert constant["mean_ci"] == [4.0, 4.0]
+
+
+def test_table_and_plot(tmp_path) -> None:
+    rows = [
+        Survival(name, np.array(x), np.ones(len(x), bool)).summary(n_bootstrap=100)
+        for name, x in (("random", [2, 3, 4]), ("expert", [9, 12, 15]), ("irl", [14, 20, 26]))
+    ]
+    table = markdown_table(rows)
+    assert table.count("\n") == 5 and "| irl | 3 | 20.0 |" in table
+    png = plot_survival(rows, tmp_path / "fig3.png")
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
