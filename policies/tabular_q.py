@@ -1,0 +1,627 @@
+"""Tabular Q-learning as a Stable-Baselines3 algorithm, online (``learn``) and offline (``learn_offline``).
+
+The paper (sections 3.4 and 4.1) learns an 800-entry Q table offline from about 13,500 transitions
+logged by a random policy, fills rarely visited entries by SGD regression initialised with the
+immediate rewards, and runs the result ε-greedy with 95 % exploitation. ``TabularQ`` does all of
+that on any env with ``Discrete`` spaces, and on ActiveSlam through the Table 1 discretiser.
+"""
+
+from __future__ import annotations
+
+import os
+import pathlib
+import sys
+import time
+import zipfile
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, ClassVar, Protocol, TypeVar
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_slamirl.policies.policies import TabularPolicy
+from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import safe_mean
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
+
+from sb3_slamirl.features import FEATURE_NAMES, expert_reward_from_features
+from sb3_slamirl.io import atomic_path
+
+SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
+
+
+class Discretizer(Protocol):
+    """What TabularQ needs from a discretiser (``sb3_slamirl.envs.tabular.TableOneDiscretizer`` is one)."""
+
+    def state(self, obs: np.ndarray) -> int:
+        """Table row of an env observation."""
+
+    def action(self, env_action: int) -> int:
+        """Table column of an env action."""
+
+    def env_actions(self, tabular_action: int) -> Any:
+        """The env actions a table column stands for (e.g. a left and a right turn of one size)."""
+
+
+@dataclass
+class OfflineReport:
+    """What :meth:`TabularQ.learn_offline` did.
+
+    :param n_transitions: transitions used.
+    :param n_sweeps: sweeps run (fewer than asked when the table converged first).
+    :param max_change: largest change of a table entry in the last sweep.
+    :param visits: ``(n_states, n_actions)`` number of transitions per entry.
+    :param filled: ``(n_states, n_actions)`` bool, entries set by the SGD fill.
+    :param seconds: wall time of the call.
+    """
+
+    n_transitions: int
+    n_sweeps: int
+    max_change: float
+    visits: np.ndarray
+    filled: np.ndarray
+    seconds: float
+
+    @property
+    def filled_entries(self) -> list[tuple[int, int]]:
+        """``(state, action)`` pairs set by the SGD fill."""
+        return [(int(s), int(a)) for s, a in np.argwhere(self.filled)]
+
+
+class TabularQ(BaseAlgorithm):
+    """Q-learning with a lookup table, equation (6) of the paper.
+
+    On ActiveSlam (an env whose ``unwrapped`` has ``tabular_discretizer``) the env is wrapped in
+    ``sb3_slamirl.envs.tabular.TableOneWrapper`` so the table has Table 1's 20 ΔFOV states × 40
+    (direction × |Δθ|) actions. A left and a right turn of the same size share a column: the
+    wrapper draws the sign of the turn from the env's ``np_random``, and :meth:`predict` on a raw
+    ActiveSlam observation does the same from the model's own generator. Every method also
+    accepts raw env observations (``Box``) and then answers in env actions.
+
+    :param policy: ``"TabularPolicy"`` or the class.
+    :param env: the environment (or its id); ``Discrete`` observations and actions, or ActiveSlam.
+    :param learning_rate: α of the online update, a float or a schedule of the remaining progress.
+    :param gamma: discount factor γ.
+    :param exploration_rate: ε of the ε-greedy :meth:`predict` and of online learning (0.05: 95 %
+        exploitation, as in the paper).
+    :param discretizer: maps env observations and actions to table cells; None uses the env's
+        ``tabular_discretizer`` when it has one.
+    :param stats_window_size: episodes averaged in the logged episode statistics.
+    :param tensorboard_log: folder for TensorBoard logs, or None.
+    :param policy_kwargs: keyword arguments of the policy (``initial_q``).
+    :param verbose: 0 silent, 1 info.
+    :param seed: seed of the exploration generator and of SB3's generators.
+    :param device: torch device; the table lives on the CPU.
+    :param _init_setup_model: build the table at construction (SB3's ``load`` passes False).
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {"TabularPolicy": TabularPolicy}
+    policy: TabularPolicy
+
+    def __init__(
+        self,
+        policy: str | type[TabularPolicy],
+        env: GymEnv | str | None,
+        learning_rate: float | Schedule = 0.1,
+        gamma: float = 0.9,
+        exploration_rate: float = 0.05,
+        discretizer: Discretizer | None = None,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must be in [0, 1], got {gamma}")
+        if not 0.0 <= exploration_rate <= 1.0:
+            raise ValueError(f"exploration_rate must be in [0, 1], got {exploration_rate}")
+        env_observation_space = env_action_space = None
+        if env is not None:
+            env = maybe_make_env(env, verbose)
+            discretizer = discretizer if discretizer is not None else _find_discretizer(env)
+            if discretizer is not None:
+                env_observation_space, env_action_space = _raw_spaces(env)
+                env = _wrap_tabular(env, discretizer)
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            policy_kwargs=policy_kwargs,
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            support_multi_env=True,
+            seed=seed,
+            supported_action_spaces=(spaces.Discrete,),
+        )
+        self.gamma = float(gamma)
+        self.exploration_rate = float(exploration_rate)
+        self.discretizer = discretizer
+        self.env_observation_space = env_observation_space
+        self.env_action_space = env_action_space
+        self._rng = np.random.default_rng(seed)
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        if not isinstance(self.observation_space, spaces.Discrete):
+            raise ValueError(
+                f"TabularQ needs a Discrete observation space, got {self.observation_space}; "
+                "pass a discretizer (e.g. sb3_slamirl.envs.tabular.TableOneDiscretizer)"
+            )
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        self.policy = self.policy_class(self.observation_space, self.action_space, **self.policy_kwargs)
+        self.policy = self.policy.to(self.device)
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """Seed SB3's generators and the ε-greedy exploration generator.
+
+        :param seed: the seed; None leaves the generators as they are.
+        """
+        super().set_random_seed(seed)
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+
+    @property
+    def q_table(self) -> np.ndarray:
+        """The Q table, ``(n_states, n_actions)`` float64: a view, writing to it changes the model."""
+        return self.policy.q_table.data.cpu().numpy()
+
+    # Observations and actions
+
+    def _states(self, observation: Any) -> tuple[np.ndarray, bool, bool]:
+        """Table rows of ``observation``; also whether it was a batch and whether it was a raw env one."""
+        if self.discretizer is not None and self.env_observation_space is not None:
+            obs = np.asarray(observation)
+            raw_shape = self.env_observation_space.shape
+            if np.issubdtype(obs.dtype, np.floating) and obs.shape[-len(raw_shape) :] == raw_shape:
+                batch = obs.reshape(-1, *raw_shape)
+                for row in batch:
+                    if not self.env_observation_space.contains(row.astype(self.env_observation_space.dtype)):
+                        raise ValueError(
+                            f"observation {row} is outside the observation space {self.env_observation_space}"
+                        )
+                states = np.array([self.discretizer.state(row) for row in batch], dtype=np.int64)
+                return states, obs.ndim > len(raw_shape), True
+        return self._discrete_states(observation), np.ndim(observation) > 0, False
+
+    def _discrete_states(self, observation: Any) -> np.ndarray:
+        space = self.observation_space
+        assert isinstance(space, spaces.Discrete)
+        obs = np.asarray(observation)
+        if obs.ndim > 1 or obs.size == 0:
+            raise ValueError(f"observation of shape {obs.shape} is not a state of {space} or a batch of them")
+        if not np.issubdtype(obs.dtype, np.integer):
+            if not np.issubdtype(obs.dtype, np.floating) or not np.all(obs == np.round(obs)):
+                raise ValueError(f"observation {observation!r} is outside the observation space {space}")
+            obs = obs.astype(np.int64)
+        states = obs.reshape(-1).astype(np.int64) - int(space.start)
+        if np.any(states < 0) or np.any(states >= space.n):
+            raise ValueError(f"observation {observation!r} is outside the observation space {space}")
+        return states
+
+    def _actions_to_cells(self, actions: Any, raw: bool) -> np.ndarray:
+        acts = np.asarray(actions).reshape(-1)
+        if raw:
+            if not np.issubdtype(acts.dtype, np.integer) or not all(
+                self.env_action_space.contains(int(a))
+                for a in acts  # type: ignore[union-attr]
+            ):
+                raise ValueError(f"actions outside the env's action space {self.env_action_space}")
+            return np.array([self.discretizer.action(int(a)) for a in acts], dtype=np.int64)  # type: ignore[union-attr]
+        space = self.action_space
+        assert isinstance(space, spaces.Discrete)
+        cells = acts.astype(np.int64) - int(space.start)
+        if not np.issubdtype(acts.dtype, np.integer) or np.any(cells < 0) or np.any(cells >= space.n):
+            raise ValueError(f"actions outside the action space {space}")
+        return cells
+
+    def _cells_to_env_actions(self, cells: np.ndarray) -> np.ndarray:
+        """One env action per table column, the sign of a turn drawn from the model's generator."""
+        out = np.empty(len(cells), dtype=np.int64)
+        for i, cell in enumerate(cells):
+            options = np.atleast_1d(np.asarray(self.discretizer.env_actions(int(cell))))  # type: ignore[union-attr]
+            out[i] = options[self._rng.integers(len(options))]
+        return out
+
+    def q_values(self, observation: Any) -> np.ndarray:
+        """The Q row of a state: ``(n_actions,)``, or ``(n, n_actions)`` for a batch.
+
+        Columns are table actions; on ActiveSlam map them to env actions with
+        ``model.discretizer.env_actions(column)``.
+
+        :param observation: a state of the table's ``Discrete`` space, or a raw env observation
+            (discretised), or a batch of either.
+        :return: a copy of the rows.
+        """
+        states, batched, _ = self._states(observation)
+        rows = self.q_table[states].copy()
+        return rows if batched else rows[0]
+
+    def predict(
+        self,
+        observation: np.ndarray | dict[str, np.ndarray],
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """Greedy action, or ε-greedy (probability ``exploration_rate`` of a uniform action) when not deterministic.
+
+        :param observation: a state, a raw env observation, or a batch of either.
+        :param state: unused (no recurrent state); returned as is.
+        :param episode_start: unused.
+        :param deterministic: greedy when True.
+        :return: the action (env actions for raw env observations) and ``state``.
+        """
+        states, batched, raw = self._states(observation)
+        cells = self.q_table[states].argmax(axis=1)
+        if not deterministic:
+            explore = self._rng.random(len(cells)) < self.exploration_rate
+            cells[explore] = self._rng.integers(self.q_table.shape[1], size=int(explore.sum()))
+        if raw:
+            actions = self._cells_to_env_actions(cells)
+        else:
+            actions = cells + int(self.action_space.start)  # type: ignore[attr-defined]
+        return (actions if batched else actions[0]), state
+
+    # Online learning
+
+    def learn(
+        self: SelfTabularQ,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "TabularQ",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfTabularQ:
+        """Online ε-greedy Q-learning: ``Q(s,a) += α [r + γ max Q(s',·) − Q(s,a)]`` after every env step.
+
+        :param total_timesteps: env steps to train for (summed over vectorised envs).
+        :param callback: SB3 callback(s), called after every step; ``on_step`` returning False stops.
+        :param log_interval: dump the logs every this many episodes (None: never).
+        :param tb_log_name: name of the TensorBoard run.
+        :param reset_num_timesteps: restart the step counter (and the env) as SB3 does.
+        :param progress_bar: show a progress bar (tqdm and rich).
+        :return: the trained model.
+        """
+        total_timesteps, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        assert self.env is not None
+        callback.on_training_start(locals(), globals())
+        callback.on_rollout_start()
+        q = self.q_table
+        n_actions = q.shape[1]
+        while self.num_timesteps < total_timesteps:
+            states = self._discrete_states(self._last_obs)
+            actions = q[states].argmax(axis=1)
+            explore = self._rng.random(len(actions)) < self.exploration_rate
+            actions[explore] = self._rng.integers(n_actions, size=int(explore.sum()))
+            new_obs, rewards, dones, infos = self.env.step(actions + int(self.action_space.start))  # type: ignore[attr-defined]
+            self.num_timesteps += self.env.num_envs
+            self._update_info_buffer(infos, dones)
+            alpha = self.lr_schedule(self._current_progress_remaining)
+            for i in range(self.env.num_envs):
+                terminated = bool(dones[i]) and not infos[i].get("TimeLimit.truncated", False)
+                target = float(rewards[i])
+                if not terminated:
+                    next_obs = infos[i]["terminal_observation"] if dones[i] else new_obs[i]
+                    target += self.gamma * q[self._discrete_states(next_obs)[0]].max()
+                q[states[i], actions[i]] += alpha * (target - q[states[i], actions[i]])
+            self._last_obs = new_obs  # type: ignore[assignment]
+            self._last_episode_starts = dones
+            self._update_current_progress_remaining(self.num_timesteps, total_timesteps)
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            for done in dones:
+                if done:
+                    self._episode_num += 1
+                    if log_interval is not None and self._episode_num % log_interval == 0:
+                        self.dump_logs()
+        callback.on_rollout_end()
+        callback.on_training_end()
+        return self
+
+    def dump_logs(self) -> None:
+        """Write episode statistics, exploration rate and speed to SB3's logger."""
+        elapsed = max((time.time_ns() - self.start_time) / 1e9, sys.float_info.epsilon)
+        fps = int((self.num_timesteps - self._num_timesteps_at_start) / elapsed)
+        self.logger.record("time/episodes", self._episode_num, exclude="tensorboard")
+        if self.ep_info_buffer:
+            self.logger.record("rollout/ep_rew_mean", safe_mean([ep["r"] for ep in self.ep_info_buffer]))
+            self.logger.record("rollout/ep_len_mean", safe_mean([ep["l"] for ep in self.ep_info_buffer]))
+        self.logger.record("rollout/exploration_rate", self.exploration_rate)
+        self.logger.record("train/learning_rate", self.lr_schedule(self._current_progress_remaining))
+        self.logger.record("time/fps", fps)
+        self.logger.record("time/time_elapsed", int(elapsed), exclude="tensorboard")
+        self.logger.record("time/total_timesteps", self.num_timesteps, exclude="tensorboard")
+        self.logger.dump(step=self.num_timesteps)
+
+    # Offline learning
+
+    def learn_offline(
+        self,
+        dataset: Any,
+        reward_weights: np.ndarray | None = None,
+        rewards: np.ndarray | None = None,
+        n_sweeps: int = 300,
+        min_visits: int = 5,
+        learning_rate: float = 1.0,
+        tol: float = 1e-9,
+        absorbing_features: np.ndarray | None = None,
+        fill: bool = True,
+        reset: bool = True,
+    ) -> OfflineReport:
+        """Q-learning over logged transitions, then the SGD fill of rarely visited entries (section 4.1).
+
+        Each sweep applies equation (6) to every entry at once, towards the mean TD target of the
+        entry's transitions, bootstrapping from the table of the previous sweep; with
+        ``learning_rate=1`` a sweep is one step of value iteration on the empirical MDP. The
+        bootstrap ``max Q(s', ·)`` only looks at entries with at least ``min_visits`` transitions
+        (all entries of a row that has none), so rare and unseen entries cannot inflate it.
+
+        Then an ``SGDRegressor`` over one-hot (state, action) codes is fitted to the immediate
+        rewards, and from those coefficients (``coef_init``) to the Q values of the well-visited
+        entries; it sets the entries with fewer than ``min_visits`` transitions.
+
+        :param dataset: an object or mapping with ``observations``, ``actions``,
+            ``next_observations``, ``terminations`` and (unless ``rewards`` is given) ``features``
+            ``(N, 5)``, e.g. :class:`sb3_slamirl.data.TransitionDataset`. Observations are table
+            states or raw env observations (discretised).
+        :param reward_weights: w of the reward w·φ, one per feature; None means Algorithm 2's reward.
+        :param rewards: per-transition rewards ``(N,)`` to use instead of a reward from the features.
+        :param n_sweeps: maximum number of sweeps.
+        :param min_visits: entries with fewer transitions are rarely visited and filled.
+        :param learning_rate: step of each sweep towards the mean TD target, in (0, 1].
+        :param tol: stop when no entry changes by more than this in a sweep.
+        :param absorbing_features: φ of an absorbing failure state; when given, a terminated
+            transition bootstraps from its value ``w·φ_abs / (1 − γ)`` instead of 0.
+        :param fill: run the SGD fill.
+        :param reset: start from a zero table (False continues from the current one).
+        :return: an :class:`OfflineReport`, with the filled entries.
+        """
+        start = time.perf_counter()
+        if n_sweeps < 1 or min_visits < 1:
+            raise ValueError(f"n_sweeps and min_visits must be at least 1, got {n_sweeps} and {min_visits}")
+        if not 0.0 < learning_rate <= 1.0:
+            raise ValueError(f"learning_rate must be in (0, 1], got {learning_rate}")
+        fields = _transition_fields(dataset, need_features=rewards is None or absorbing_features is not None)
+        states, _, raw = self._states(fields["observations"])
+        next_states, _, _ = self._states(fields["next_observations"])
+        actions = self._actions_to_cells(fields["actions"], raw)
+        terminated = np.asarray(fields["terminations"], dtype=bool).reshape(-1)
+        n = len(states)
+        if not (len(next_states) == len(actions) == len(terminated) == n) or n == 0:
+            raise ValueError(
+                f"dataset fields disagree in length: {n} observations, {len(next_states)} next observations, "
+                f"{len(actions)} actions, {len(terminated)} terminations"
+            )
+        weights = None if reward_weights is None else check_reward_weights(reward_weights)
+        step_rewards = self._step_rewards(fields, weights, rewards, n)
+        terminal_value = 0.0
+        if absorbing_features is not None:
+            if self.gamma >= 1.0:
+                raise ValueError("an absorbing failure state needs gamma < 1")
+            phi_abs = np.asarray(absorbing_features, dtype=np.float64).reshape(1, -1)
+            r_abs = float(expert_reward_from_features(phi_abs)[0] if weights is None else phi_abs[0] @ weights)
+            terminal_value = r_abs / (1.0 - self.gamma)
+
+        q = self.q_table
+        if reset:
+            q[:] = 0.0
+        n_actions = q.shape[1]
+        cell = states * n_actions + actions
+        visits = np.bincount(cell, minlength=q.size).reshape(q.shape)
+        visited = visits.reshape(-1) > 0
+        reliable = visits >= min_visits
+        # A row with no reliable entry bootstraps from all its entries rather than from none.
+        bootstrap_mask = np.where(reliable.any(axis=1, keepdims=True), reliable, True)
+        base = step_rewards + np.where(terminated, self.gamma * terminal_value, 0.0)
+        discount = np.where(terminated, 0.0, self.gamma)
+        counts = visits.reshape(-1)[visited]
+        flat = q.reshape(-1)
+        max_change, sweeps = np.inf, 0
+        for sweeps in range(1, n_sweeps + 1):  # noqa: B007 (the count is reported)
+            v = np.where(bootstrap_mask, q, -np.inf).max(axis=1)
+            targets = base + discount * v[next_states]
+            mean_target = np.bincount(cell, weights=targets, minlength=q.size)[visited] / counts
+            delta = learning_rate * (mean_target - flat[visited])
+            flat[visited] += delta
+            max_change = float(np.abs(delta).max())
+            if max_change <= tol:
+                break
+
+        filled = np.zeros(q.shape, dtype=bool)
+        if fill:
+            filled = self._sgd_fill(cell, step_rewards, reliable)
+        report = OfflineReport(n, sweeps, max_change, visits, filled, time.perf_counter() - start)
+        if self.verbose >= 1:
+            print(
+                f"learn_offline: {n} transitions, {sweeps} sweeps (last change {max_change:.2e}), "
+                f"{int(filled.sum())} of {q.size} entries filled by SGD, {report.seconds:.3f} s"
+            )
+        return report
+
+    def _step_rewards(
+        self, fields: Mapping[str, Any], weights: np.ndarray | None, rewards: np.ndarray | None, n: int
+    ) -> np.ndarray:
+        if rewards is not None:
+            if weights is not None:
+                raise ValueError("pass reward_weights or rewards, not both")
+            step = np.asarray(rewards, dtype=np.float64).reshape(-1)
+        else:
+            features = np.asarray(fields["features"], dtype=np.float64)
+            if features.ndim != 2 or features.shape[1] != len(FEATURE_NAMES):
+                raise ValueError(f"features must have shape (N, {len(FEATURE_NAMES)}), got {features.shape}")
+            step = expert_reward_from_features(features) if weights is None else features @ weights
+        if step.shape != (n,):
+            raise ValueError(f"expected {n} rewards, got shape {step.shape}")
+        if not np.all(np.isfinite(step)):
+            raise ValueError("rewards contain non-finite values")
+        return step
+
+    def _sgd_fill(self, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray) -> np.ndarray:
+        """Set the entries that are not ``reliable`` by SGD regression; return the mask of those set."""
+        from sklearn.linear_model import SGDRegressor
+
+        q = self.q_table
+        n_states, n_actions = q.shape
+        rare = ~reliable
+        if not rare.any() or not reliable.any():
+            return np.zeros(q.shape, dtype=bool)
+        # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
+        # from the well-visited entries to the rare ones of the same row or column.
+        codes = np.zeros((q.size, n_states + n_actions))
+        s_idx, a_idx = np.divmod(np.arange(q.size), n_actions)
+        codes[np.arange(q.size), s_idx] = 1.0
+        codes[np.arange(q.size), n_states + a_idx] = 1.0
+        visits = np.bincount(cell, minlength=q.size)
+        seen = visits > 0
+        mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]
+        seed = None if self.seed is None else int(self.seed)
+        reward_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
+        q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6)
+        q_model.fit(
+            codes[reliable.reshape(-1)],
+            q.reshape(-1)[reliable.reshape(-1)],
+            coef_init=reward_model.coef_,
+            intercept_init=reward_model.intercept_,
+        )
+        q.reshape(-1)[rare.reshape(-1)] = q_model.predict(codes[rare.reshape(-1)])
+        return rare
+
+    # Saving and loading
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_rng"]
+
+    def save(
+        self,
+        path: str | pathlib.Path | Any,
+        exclude: Any = None,
+        include: Any = None,
+    ) -> None:
+        """Save the model to a zip file, atomically (a ``.zip`` suffix is added when there is none).
+
+        :param path: file path, or a file-like object.
+        :param exclude: extra attributes not to save.
+        :param include: attributes to save although excluded by default.
+        """
+        if not isinstance(path, (str, os.PathLike)):
+            super().save(path, exclude, include)
+            return
+        path = pathlib.Path(path)
+        if path.suffix == "":
+            path = path.with_suffix(".zip")
+        with atomic_path(path) as tmp:
+            super().save(tmp, exclude, include)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls: type[SelfTabularQ],
+        path: str | pathlib.Path | Any,
+        env: GymEnv | None = None,
+        device: th.device | str = "cpu",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> SelfTabularQ:
+        """Load a model saved by :meth:`save`; a raw ActiveSlam env is wrapped as at construction.
+
+        :param path: the zip file (``.zip`` may be left out), or a file-like object.
+        :param env: env to attach, or None for prediction only.
+        :param device: torch device.
+        :param custom_objects: objects replacing saved ones, as in SB3.
+        :param print_system_info: print the saved and current system info.
+        :param force_reset: reset the env before the next ``learn``.
+        :param kwargs: attributes to override after loading.
+        :raises FileNotFoundError: no such file.
+        :raises ValueError: the file is not a TabularQ model.
+        """
+        if isinstance(path, (str, os.PathLike)):
+            path = pathlib.Path(path)
+            if not path.is_file() and path.suffix == "" and path.with_suffix(".zip").is_file():
+                path = path.with_suffix(".zip")
+            if not path.is_file():
+                raise FileNotFoundError(f"TabularQ model not found: {path}")
+        if env is not None:
+            env = maybe_make_env(env, 0)
+            discretizer = _find_discretizer(env)
+            if discretizer is not None:
+                env = _wrap_tabular(env, discretizer)
+        try:
+            model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
+        except (zipfile.BadZipFile, ValueError, KeyError, EOFError, RuntimeError, AssertionError) as err:
+            raise ValueError(f"TabularQ model {path} is corrupt or not a TabularQ model: {err}") from err
+        if not isinstance(model.policy, TabularPolicy):
+            raise ValueError(f"{path} holds a {type(model.policy).__name__}, not a TabularPolicy")
+        model._rng = np.random.default_rng(model.seed)
+        return model
+
+
+def check_reward_weights(weights: Any) -> np.ndarray:
+    """Reward weights as a float64 vector, one per feature of :data:`FEATURE_NAMES`.
+
+    :param weights: the weights.
+    :raises ValueError: wrong length or non-finite entries.
+    """
+    w = np.asarray(weights, dtype=np.float64)
+    if w.shape != (len(FEATURE_NAMES),):
+        raise ValueError(f"reward weights must have shape ({len(FEATURE_NAMES)},) for {FEATURE_NAMES}, got {w.shape}")
+    if not np.all(np.isfinite(w)):
+        raise ValueError(f"reward weights must be finite, got {w}")
+    return w
+
+
+def _transition_fields(dataset: Any, need_features: bool) -> dict[str, Any]:
+    names = ["observations", "actions", "next_observations", "terminations"] + (["features"] if need_features else [])
+    fields = {}
+    for name in names:
+        value = dataset.get(name) if isinstance(dataset, Mapping) else getattr(dataset, name, None)
+        if value is None:
+            raise ValueError(f"dataset has no {name!r} field (needs {', '.join(names)})")
+        fields[name] = value
+    return fields
+
+
+def _find_discretizer(env: GymEnv) -> Discretizer | None:
+    if isinstance(env, VecEnv):
+        found = env.get_attr("tabular_discretizer") if env.has_attr("tabular_discretizer") else [None]
+        return found[0]
+    return getattr(env.unwrapped, "tabular_discretizer", None)
+
+
+def _raw_spaces(env: GymEnv) -> tuple[spaces.Space | None, spaces.Space | None]:
+    """The spaces of the env below any tabular wrapper, for predictions on raw observations."""
+    if isinstance(env, VecEnv):
+        # Only in-process envs can hand over their innermost env; others predict on table states only.
+        if not isinstance(env, DummyVecEnv):
+            return None, None
+        inner = env.envs[0].unwrapped
+    else:
+        inner = env.unwrapped
+    return inner.observation_space, inner.action_space
+
+
+def _wrap_tabular(env: GymEnv, discretizer: Discretizer) -> GymEnv:
+    """Put a raw ActiveSlam env behind Table 1's spaces; an env that is already tabular is kept."""
+    if isinstance(env.observation_space, spaces.Discrete):
+        return env
+    if isinstance(env, VecEnv):
+        raise ValueError("wrap each env with sb3_slamirl.envs.tabular.TableOneWrapper before vectorising it")
+    from sb3_slamirl.envs.tabular import TableOneWrapper
+
+    assert isinstance(env, gym.Env)
+    return TableOneWrapper(env, discretizer)
