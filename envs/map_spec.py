@@ -21,6 +21,14 @@ class Wall:
     thickness: float = 0.1
 
 
+@dataclass(frozen=True)
+class FloorPatch:
+    """A floor rectangle ``(xmin, xmax, ymin, ymax)`` carrying its own texture over the base floor."""
+
+    bounds: tuple[float, float, float, float]
+    texture: str | None
+
+
 @dataclass
 class MapSpec:
     """Everything a map defines: its walls, floor, occupancy grid and named locations.
@@ -36,6 +44,8 @@ class MapSpec:
         robot radius) blocks; row ``i`` spans ``y = ymin + i * resolution``, column ``j`` spans
         ``x = xmin + j * resolution``. Filled by :meth:`rasterize` when not given.
     :param robot_radius: radius used to inflate walls in the occupancy grid, metres.
+    :param floor_patches: floor rectangles drawn over the base floor with their own texture, e.g.
+        a checkerboard room next to a plain corridor.
     """
 
     name: str
@@ -47,6 +57,7 @@ class MapSpec:
     resolution: float = 0.1
     robot_radius: float = 0.2
     occupancy: np.ndarray | None = None
+    floor_patches: list[FloorPatch] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         if self.occupancy is None:

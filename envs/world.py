@@ -1,0 +1,289 @@
+"""A headless pybullet world of textured walls and floors, seen by a forward-facing pinhole camera.
+
+Walls are textured mesh quads, split at the texture's seams so every quad keeps UVs in [0, 1]
+and the image tiles at a fixed texel size (box faces would stretch it). Rendering uses
+TinyRenderer in DIRECT mode, with shadows off and a fixed light, so images are deterministic.
+
+Frames: the world is z-up; a robot pose ``(x, y, yaw)`` looks along ``(cos yaw, sin yaw, 0)``.
+Camera poses ``T_wc`` are camera-to-world with OpenCV camera axes (x right, y down, z forward).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet
+from sb3_slamirl.envs.map_spec import MapSpec
+from sb3_slamirl.envs.textures import TEXTURES, texture_path
+
+CAMERA_HEIGHT_M = 0.45
+"""Camera height above the floor: a Kinect on a TurtleBot."""
+
+HFOV_DEG = 60.0
+"""Horizontal field of view of the camera (a Kinect's RGB camera has about 62°)."""
+
+NEAR_M, FAR_M = 0.05, 40.0
+"""Clipping planes of the projection."""
+
+MIN_RESOLUTION, MAX_RESOLUTION = 32, 1920
+"""Range accepted for the image width and height, pixels."""
+
+_PLAIN_RGBA = (0.6, 0.6, 0.6, 1.0)
+"""Colour of walls and floors without a texture."""
+
+_FLOOR_PATCH_Z = 0.002
+"""Floor patches float this far above the floor so they never z-fight with it."""
+
+
+def camera_pose(x: float, y: float, yaw: float, camera_height: float = CAMERA_HEIGHT_M) -> np.ndarray:
+    """Camera-to-world pose ``T_wc`` (4×4, OpenCV camera axes) of a robot at ``(x, y, yaw)``.
+
+    :param x: robot x, metres.
+    :param y: robot y, metres.
+    :param yaw: robot heading, radians, counter-clockwise from +x.
+    :param camera_height: camera height above the floor, metres.
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    T = np.eye(4)
+    # Columns: camera x (right), y (down), z (forward) in world coordinates.
+    T[:3, 0] = (s, -c, 0.0)
+    T[:3, 1] = (0.0, 0.0, -1.0)
+    T[:3, 2] = (c, s, 0.0)
+    T[:3, 3] = (x, y, camera_height)
+    return T
+
+
+def _seam_splits(start: float, length: float, period: float) -> list[tuple[float, float, float, float]]:
+    """Pieces ``(s0, s1, u0, u1)`` of ``[0, length]`` whose texture coordinate ``(start + s) / period``
+    stays within one repeat, with ``u0, u1`` in [0, 1]."""
+    pieces = []
+    s0 = 0.0
+    while s0 < length - 1e-9:
+        t0 = (start + s0) / period
+        k = math.floor(t0 + 1e-9)
+        s1 = min(length, (k + 1) * period - start)
+        pieces.append((s0, s1, t0 - k, (start + s1) / period - k))
+        s0 = s1
+    return pieces
+
+
+def _quad_mesh(
+    origin: np.ndarray,
+    u_axis: np.ndarray,
+    v_axis: np.ndarray,
+    u_len: float,
+    v_len: float,
+    size_m: tuple[float, float],
+    u_start: float = 0.0,
+    v_start: float = 0.0,
+) -> tuple[list, list, list, list]:
+    """Vertices, indices, UVs and normals of a rectangle ``origin + a u_axis + b v_axis`` split at texture seams.
+
+    The face is seen from the side ``u_axis × v_axis`` points to, with u to the viewer's right.
+    """
+    normal = np.cross(u_axis, v_axis)
+    vertices, indices, uvs, normals = [], [], [], []
+    for a0, a1, u0, u1 in _seam_splits(u_start, u_len, size_m[0]):
+        for b0, b1, v0, v1 in _seam_splits(v_start, v_len, size_m[1]):
+            base = len(vertices)
+            for a, b, u, v in ((a0, b0, u0, v0), (a1, b0, u1, v0), (a1, b1, u1, v1), (a0, b1, u0, v1)):
+                vertices.append((origin + a * u_axis + b * v_axis).tolist())
+                uvs.append([u, v])
+                normals.append(normal.tolist())
+            indices += [base, base + 1, base + 2, base, base + 2, base + 3]
+    return vertices, indices, uvs, normals
+
+
+class CameraWorld:
+    """The pybullet scene of one map and a camera that renders it from robot poses.
+
+    :param map_spec: a :class:`MapSpec`, or a map name understood by :func:`sb3_slamirl.envs.make_map`.
+    :param width: image width, pixels.
+    :param height: image height, pixels.
+    :param hfov_deg: horizontal field of view, degrees.
+    :param camera_height: camera height above the floor, metres.
+    :param seed: seed of the ``random`` map when ``map_spec`` is a name.
+    """
+
+    def __init__(
+        self,
+        map_spec: MapSpec | str,
+        width: int = 320,
+        height: int = 240,
+        hfov_deg: float = HFOV_DEG,
+        camera_height: float = CAMERA_HEIGHT_M,
+        seed: int = 0,
+    ) -> None:
+        for label, value in (("width", width), ("height", height)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{label} must be an integer number of pixels, got {value!r}")
+            if not MIN_RESOLUTION <= value <= MAX_RESOLUTION:
+                raise ValueError(
+                    f"impossible resolution {width}x{height}: {label}={value} must lie in "
+                    f"[{MIN_RESOLUTION}, {MAX_RESOLUTION}] pixels"
+                )
+        if not 10.0 <= hfov_deg <= 150.0:
+            raise ValueError(f"hfov_deg={hfov_deg} must lie in [10, 150] degrees")
+        self.width, self.height = int(width), int(height)
+        self.hfov_deg = float(hfov_deg)
+        self.camera_height = float(camera_height)
+        aspect = self.width / self.height
+        self.vfov_deg = math.degrees(2.0 * math.atan(math.tan(math.radians(hfov_deg) / 2.0) / aspect))
+        self._projection = pybullet.computeProjectionMatrixFOV(self.vfov_deg, aspect, NEAR_M, FAR_M)
+        P = np.asarray(self._projection).reshape(4, 4).T
+        # TinyRenderer samples pixel (col, row) at the window point (col, height - 1 - row) rather than at
+        # the pixel centre, so the principal point is (w/2, h/2 - 1): checked exactly against the depth buffer.
+        self.camera_matrix = np.array(
+            [
+                [P[0, 0] * self.width / 2.0, 0.0, self.width / 2.0],
+                [0.0, P[1, 1] * self.height / 2.0, self.height / 2.0 - 1.0],
+                [0.0, 0.0, 1.0],
+            ]
+        )
+        self._client = pybullet.connect(pybullet.DIRECT)
+        self._texture_ids: dict[str, int] = {}
+        self._bodies: list[int] = []
+        self.map_spec: MapSpec = self._resolve(map_spec, seed)
+        self._build()
+
+    @staticmethod
+    def _resolve(map_spec: MapSpec | str, seed: int) -> MapSpec:
+        if isinstance(map_spec, MapSpec):
+            return map_spec
+        from sb3_slamirl.envs.maps import make_map
+
+        return make_map(map_spec, seed=seed)
+
+    def set_map(self, map_spec: MapSpec | str, seed: int = 0) -> None:
+        """Replace the scene by another map, keeping the client and its loaded textures.
+
+        :param map_spec: a :class:`MapSpec` or a map name.
+        :param seed: seed of the ``random`` map when ``map_spec`` is a name.
+        """
+        spec = self._resolve(map_spec, seed)
+        for body in self._bodies:
+            pybullet.removeBody(body, physicsClientId=self._client)
+        self._bodies = []
+        self.map_spec = spec
+        self._build()
+
+    def _texture(self, name: str) -> int:
+        # One loadTexture per texture per client: a client keeps its textures across maps and episodes.
+        if name not in self._texture_ids:
+            self._texture_ids[name] = pybullet.loadTexture(texture_path(name), physicsClientId=self._client)
+        return self._texture_ids[name]
+
+    def _add_mesh(self, mesh: tuple[list, list, list, list], texture: str | None) -> None:
+        vertices, indices, uvs, normals = mesh
+        shape = pybullet.createVisualShape(
+            pybullet.GEOM_MESH,
+            vertices=vertices,
+            indices=indices,
+            uvs=uvs,
+            normals=normals,
+            rgbaColor=[1, 1, 1, 1] if texture else list(_PLAIN_RGBA),
+            physicsClientId=self._client,
+        )
+        body = pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=self._client)
+        if texture:
+            pybullet.changeVisualShape(body, -1, textureUniqueId=self._texture(texture), physicsClientId=self._client)
+        self._bodies.append(body)
+
+    def _build(self) -> None:
+        spec = self.map_spec
+        up = np.array([0.0, 0.0, 1.0])
+        for index, wall in enumerate(spec.walls):
+            a = np.array([*wall.start, 0.0])
+            b = np.array([*wall.end, 0.0])
+            length = float(np.linalg.norm(b - a))
+            if length < 1e-6:
+                continue
+            d = (b - a) / length
+            n = np.array([-d[1], d[0], 0.0])
+            size = TEXTURES[wall.texture].size_m if wall.texture else (1.0, 1.0)
+            # Walls sharing a texture start at different places in it, so their views differ.
+            u_start = (index * 1.37) % size[0]
+            half = wall.thickness / 2.0
+            meshes = [
+                # +n face: the viewer stands on the +n side, u runs along -d (the viewer's right).
+                _quad_mesh(b + half * n, -d, up, length, wall.height, size, u_start),
+                _quad_mesh(a - half * n, d, up, length, wall.height, size, u_start),
+                # End caps.
+                _quad_mesh(a + half * n, -n, up, wall.thickness, wall.height, size, u_start),
+                _quad_mesh(b - half * n, n, up, wall.thickness, wall.height, size, u_start),
+            ]
+            merged: tuple[list, list, list, list] = ([], [], [], [])
+            for vertices, indices, uvs, normals in meshes:
+                offset = len(merged[0])
+                merged[0].extend(vertices)
+                merged[1].extend(i + offset for i in indices)
+                merged[2].extend(uvs)
+                merged[3].extend(normals)
+            self._add_mesh(merged, wall.texture)
+        xmin, xmax, ymin, ymax = spec.bounds
+        floor_patches = [((xmin, xmax, ymin, ymax), spec.floor_texture, 0.0)]
+        floor_patches += [(patch.bounds, patch.texture, _FLOOR_PATCH_Z) for patch in spec.floor_patches]
+        for (x0, x1, y0, y1), texture, z in floor_patches:
+            size = TEXTURES[texture].size_m if texture else (1.0, 1.0)
+            # Seen from above (+z): u along +x, v along +y. Textures are anchored to world (0, 0).
+            origin = np.array([x0, y0, z])
+            mesh = _quad_mesh(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), x1 - x0, y1 - y0, size, x0, y0)
+            self._add_mesh(mesh, texture)
+
+    def camera_pose(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """Camera-to-world pose ``T_wc`` (4×4, OpenCV axes) of a robot at ``(x, y, yaw)`` in this world."""
+        return camera_pose(x, y, yaw, self.camera_height)
+
+    def _camera_image(self, x: float, y: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        eye = [x, y, self.camera_height]
+        target = [x + math.cos(yaw), y + math.sin(yaw), self.camera_height]
+        view = pybullet.computeViewMatrix(eye, target, [0, 0, 1])
+        _, _, rgba, depth, _ = pybullet.getCameraImage(
+            self.width,
+            self.height,
+            view,
+            self._projection,
+            shadow=0,
+            lightDirection=[0.4, 0.7, 1.0],
+            lightColor=[1, 1, 1],
+            lightAmbientCoeff=0.65,
+            lightDiffuseCoeff=0.35,
+            lightSpecularCoeff=0.0,
+            renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self._client,
+        )
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(self.height, self.width, 4)
+        return rgba, np.asarray(depth, dtype=np.float64).reshape(self.height, self.width)
+
+    def render(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """The camera image of a robot at ``(x, y, yaw)``.
+
+        :param x: robot x, metres.
+        :param y: robot y, metres.
+        :param yaw: robot heading, radians.
+        :return: uint8 RGB array (height, width, 3).
+        """
+        rgba, _ = self._camera_image(x, y, yaw)
+        return np.ascontiguousarray(rgba[..., :3])
+
+    def render_depth(self, x: float, y: float, yaw: float) -> np.ndarray:
+        """Metric depth (distance along the optical axis, metres) seen from ``(x, y, yaw)``.
+
+        :return: float64 array (height, width); ``FAR_M`` where nothing is hit.
+        """
+        _, buffer = self._camera_image(x, y, yaw)
+        return FAR_M * NEAR_M / (FAR_M - (FAR_M - NEAR_M) * buffer)
+
+    def close(self) -> None:
+        """Disconnect the pybullet client. Safe to call twice."""
+        if self._client >= 0:
+            pybullet.disconnect(physicsClientId=self._client)
+            self._client = -1
+
+    def __enter__(self) -> CameraWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
