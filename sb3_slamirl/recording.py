@@ -166,8 +166,11 @@ class Recorder:
     :param application_id: rerun application id; the viewer keys the blueprint by it.
     :param recording_name: a name shown in the viewer, e.g. ``"navigate map1 regular seed 0"``.
     :param image_every: log the camera image and keypoints every this many frames (1: every frame).
-    :param map_every: log the map points every this many frames, and whenever the map grew.
+    :param map_every: refit the display alignment and log the map points every this many frames, and on
+        keyframes.
     :param jpeg_quality: JPEG quality of the logged images, 1-100.
+    :param metrics_every: send the buffered ``/metrics`` series every this many steps (as columns, which
+        is far cheaper than one log call per value); :meth:`close` sends the rest.
     :param blueprint: the layout sent with the recording; :func:`default_blueprint` when None.
     """
 
@@ -180,10 +183,13 @@ class Recorder:
         image_every: int = 1,
         map_every: int = 5,
         jpeg_quality: int = 80,
+        metrics_every: int = 25,
         blueprint: rrb.Blueprint | None = None,
     ) -> None:
-        if image_every < 1 or map_every < 1:
-            raise ValueError(f"image_every and map_every must be >= 1, got {image_every} and {map_every}")
+        if min(image_every, map_every, metrics_every) < 1:
+            raise ValueError(
+                f"image_every, map_every, metrics_every must be >= 1, got {image_every}, {map_every}, {metrics_every}"
+            )
         if not 1 <= jpeg_quality <= 100:
             raise ValueError(f"jpeg_quality must be in 1..100, got {jpeg_quality}")
         self.path = Path(path)
@@ -191,6 +197,7 @@ class Recorder:
         self.image_every = image_every
         self.map_every = map_every
         self.jpeg_quality = jpeg_quality
+        self.metrics_every = metrics_every
         self.map_spec: MapSpec | None = None
         self.camera_matrix: np.ndarray | None = None
         self.episodes: list[_Episode] = []
@@ -199,8 +206,8 @@ class Recorder:
         self._next_frame = 0
         self._next_step = 0
         self._last_map_frame: int | None = None
-        self._last_map_size = -1
         self._pinhole_resolution: tuple[int, int] | None = None
+        self._pending_metrics: dict[str, tuple[list[int], list[int], list[float]]] = {}
         self._closed = False
 
         # An explicit stream (not rr.init's global one) so several recorders can coexist in a process.
@@ -225,6 +232,7 @@ class Recorder:
         if self._closed:
             return
         self._closed = True
+        self._send_metrics()
         self._rec.flush()
         self._rec.disconnect()
 
@@ -242,7 +250,6 @@ class Recorder:
         self.camera_matrix = np.asarray(camera_matrix, dtype=float).reshape(3, 3)
         self._pinhole_resolution = None
         self._last_map_frame = None
-        self._last_map_size = -1
         self.episodes.append(_Episode())
         # Anything logged before the first frame or step of this episode (e.g. the global path) lands here.
         self._rec.set_time("frame", sequence=self._next_frame)
@@ -293,26 +300,28 @@ class Recorder:
         if frame % self.image_every == 0:
             self._log_image(image, tracking_result)
 
-        gt, est = np.asarray(episode.gt), np.asarray(episode.est)
-        known = np.all(np.isfinite(est), axis=1) & np.all(np.isfinite(gt), axis=1)
-        episode.alignment = Sim3.fit(est[known], gt[known]) or episode.alignment
+        map_points = np.asarray(map_points, dtype=float).reshape(-1, 3)
+        episode.map_points = map_points
+        episode.map_colors = np.asarray(map_colors, dtype=np.uint8).reshape(-1, 3)
+        gt = np.asarray(episode.gt)
+        # Refitting (evo's Umeyama loops in Python) and re-sending the map are the recorder's costly parts:
+        # do both every map_every frames and on keyframes, and until a first alignment exists.
+        due = self._last_map_frame is None or frame - self._last_map_frame >= self.map_every
+        if due or tracking_result.is_keyframe:
+            est = np.asarray(episode.est)
+            known = np.all(np.isfinite(est), axis=1) & np.all(np.isfinite(gt), axis=1)
+            episode.alignment = Sim3.fit(est[known], gt[known]) or episode.alignment
+            if episode.alignment is not None:
+                self._rec.log(
+                    "/world/map",
+                    rr.Points3D(episode.alignment.apply(map_points), colors=episode.map_colors, radii=[0.02]),
+                )
+                self._last_map_frame = frame
         self._rec.log("/world/gt_trajectory", rr.LineStrips3D(_finite_runs(gt), colors=[_GT_COLOR], radii=[0.015]))
         self._rec.log(
             "/world/est_trajectory",
             rr.LineStrips3D(_finite_runs(episode.aligned_est()), colors=[_EST_COLOR], radii=[0.015]),
         )
-
-        map_points = np.asarray(map_points, dtype=float).reshape(-1, 3)
-        episode.map_points = map_points
-        episode.map_colors = np.asarray(map_colors, dtype=np.uint8).reshape(-1, 3)
-        due = self._last_map_frame is None or frame - self._last_map_frame >= self.map_every
-        if episode.alignment is not None and (due or len(map_points) != self._last_map_size):
-            self._rec.log(
-                "/world/map",
-                rr.Points3D(episode.alignment.apply(map_points), colors=episode.map_colors, radii=[0.02]),
-            )
-            self._last_map_frame = frame
-            self._last_map_size = len(map_points)
 
     def log_step(self, step_index: int, info: Mapping[str, Any], reward: float, q_value: float | None = None) -> None:
         """Log one MDP step's metrics under ``/metrics/`` and mark where tracking was lost.
@@ -339,8 +348,14 @@ class Recorder:
         }
         if q_value is not None:
             values["q_value"] = q_value
+        frame = max(self._next_frame - 1, 0)
         for name, value in values.items():
-            self._rec.log(f"/metrics/{name}", rr.Scalars(float(value)))
+            steps, frames, series = self._pending_metrics.setdefault(name, ([], [], []))
+            steps.append(step)
+            frames.append(frame)
+            series.append(float(value))
+        if len(self._pending_metrics["reward"][0]) >= self.metrics_every:
+            self._send_metrics()
 
         if state != episode.last_state:
             level = rr.TextLogLevel.WARN if state == TrackingState.LOST.name else rr.TextLogLevel.INFO
@@ -418,7 +433,7 @@ class Recorder:
                 vmax=1,
             )
             for wall in spec.walls:
-                ax.plot(*zip(wall.start, wall.end), color="black" if wall.texture else "grey", lw=2.5)
+                ax.plot(*zip(wall.start, wall.end), color="silver" if _low_texture(wall.texture) else "black", lw=2.5)
             for name, (x, y, yaw) in spec.starts.items():
                 ax.annotate("", (x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), (x, y), arrowprops={"arrowstyle": "->"})
                 ax.plot(x, y, "k^", ms=8)
@@ -488,6 +503,16 @@ class Recorder:
             self.episodes.append(_Episode())
         return self.episodes[-1]
 
+    def _send_metrics(self) -> None:
+        # One columnar call per series instead of one log call per value: a log call costs ~0.1 ms.
+        for name, (steps, frames, series) in self._pending_metrics.items():
+            self._rec.send_columns(
+                f"/metrics/{name}",
+                indexes=[rr.TimeColumn("step", sequence=steps), rr.TimeColumn("frame", sequence=frames)],
+                columns=rr.Scalars.columns(scalars=series),
+            )
+        self._pending_metrics.clear()
+
     def _step_time(self, step_index: int) -> int:
         """Time on the ``step`` timeline of the env's ``step_index``, shifted if the counter restarted."""
         episode = self._episode()
@@ -526,7 +551,7 @@ class Recorder:
                     centers=centers,
                     half_sizes=half_sizes,
                     rotation_axis_angles=[rr.RotationAxisAngle(axis=(0, 0, 1), radians=a) for a in yaw],
-                    colors=[(90, 90, 90) if w.texture else (170, 170, 170) for w in spec.walls],
+                    colors=[(200, 200, 200) if _low_texture(w.texture) else (70, 70, 70) for w in spec.walls],
                     labels=[w.texture or "untextured" for w in spec.walls],
                     show_labels=False,
                 ),
@@ -589,6 +614,11 @@ class Recorder:
         if len(result.inliers) == len(keypoints):
             classes[np.asarray(result.inliers, dtype=bool)] = _INLIER
         self._rec.log("/world/camera/image/keypoints", rr.Points2D(keypoints, class_ids=classes, radii=[1.5]))
+
+
+def _low_texture(texture: str | None) -> bool:
+    """Whether a wall texture gives a tracker little to hold on to (none, or one of the ``plain_*`` ones)."""
+    return texture is None or texture.startswith("plain")
 
 
 def _finite_runs(points: np.ndarray) -> list[np.ndarray]:
