@@ -4,6 +4,8 @@
 - :func:`feature_expectations`: μ(π) of a model by Monte Carlo (eq. 4);
   :func:`demonstration_feature_expectations`: μ_E from recorded trajectories or a dataset.
 - :func:`max_margin_step` (the paper's QP, cvxpy) and :func:`projection_step` (Abbeel and Ng): new weights.
+- :class:`MaxMarginIRL`: the loop of Algorithm 1 over a :class:`Learner` (:class:`OfflineTabularLearner`,
+  :class:`OnlineLearner`), with checkpoints and resume.
 """
 
 from sb3_slamirl.irl.expectations import (
@@ -13,6 +15,8 @@ from sb3_slamirl.irl.expectations import (
     discounted_feature_sum,
     feature_expectations,
 )
+from sb3_slamirl.irl.learners import Learner, OfflineTabularLearner, OnlineLearner, collect_random_transitions
+from sb3_slamirl.irl.loop import SELECTION_CRITERIA, IRLConfig, IRLResult, IterationRecord, MaxMarginIRL
 from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights
 from sb3_slamirl.irl.solvers import (
     METHODS,
@@ -26,13 +30,22 @@ from sb3_slamirl.irl.solvers import (
 
 __all__ = [
     "METHODS",
+    "SELECTION_CRITERIA",
     "ExpertMatchedError",
     "FeatureExpectations",
+    "IRLConfig",
+    "IRLResult",
+    "IterationRecord",
+    "Learner",
     "LinearRewardWrapper",
     "MarginStep",
+    "MaxMarginIRL",
+    "OfflineTabularLearner",
+    "OnlineLearner",
     "ProjectionStep",
     "RandomPolicy",
     "check_weights",
+    "collect_random_transitions",
     "demonstration_feature_expectations",
     "discounted_feature_sum",
     "feature_expectations",

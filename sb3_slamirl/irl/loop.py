@@ -1,0 +1,318 @@
+"""Algorithm 1 of the paper: max-margin inverse RL, as one readable loop.
+
+::
+
+    μ_1 ← μ(random policy)                         # iteration 0 of the history
+    repeat for i = 1, 2, ...:
+        w_i ← solve(μ_E, [μ_1 … μ_i])               # max-margin QP, or projection
+        stop if w_i·(μ_E − μ_i) ≤ ε  or  ||w_i − w_{i−1}||² ≤ ε  or  the found policies match μ_E
+        π_i ← learner.learn(w_i)                   # e.g. TabularQ offline, DQN online
+        μ_{i+1} ← μ(π_i), 20 episodes, ε-greedy    # appended to the set
+        evaluate π_i on held-out seeds; checkpoint
+
+The paper then picks the best weights by hand; here :attr:`IRLConfig.select_by` states the
+criterion: ``"mean_length"`` (most steps before the episode ends on held-out seeds: steps to SLAM
+failure on ActiveSlam, the paper's Fig. 3 figure) or ``"mu_distance"`` (held-out μ closest to μ_E,
+Abbeel and Ng's choice, which knows nothing of the task).
+
+Every iteration is checkpointed atomically to ``run_dir/checkpoint.json`` (models beside it).
+Each iteration's randomness derives from ``(seed, iteration)`` alone, so ``run(resume=True)``
+after an interruption continues with exactly the history an uninterrupted run would have.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from sb3_slamirl.io import atomic_path, read_json, write_json
+from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, feature_expectations
+from sb3_slamirl.irl.learners import Learner, TrainedPolicy
+from sb3_slamirl.irl.solvers import METHODS, ExpertMatchedError, solve_weights
+
+SELECTION_CRITERIA = ("mean_length", "mu_distance")
+
+
+@dataclass(frozen=True)
+class IRLConfig:
+    """Settings of :class:`MaxMarginIRL`.
+
+    :param gamma: discount factor of μ (use the learner's).
+    :param n_episodes: episodes per μ estimate (the paper: 20).
+    :param epsilon: ε of both stop tests of Algorithm 1 (margin, and squared weight change).
+    :param max_iterations: most policies to learn after the random one.
+    :param method: ``"max_margin"`` (the paper) or ``"projection"`` (Abbeel and Ng).
+    :param n_eval_episodes: held-out evaluation episodes per policy.
+    :param seed: base seed; iteration ``i`` learns with ``seed + i`` and estimates μ with
+        ``seed + 1000 * (i + 1)`` (episode ``e`` adds ``e``).
+    :param eval_seed: first seed of the held-out evaluation episodes, the same for every policy.
+    :param select_by: criterion of the best iteration, one of :data:`SELECTION_CRITERIA`.
+    :param deterministic: estimate μ greedily instead of with the model's ε-greedy ``predict``.
+    """
+
+    gamma: float = 0.9
+    n_episodes: int = 20
+    epsilon: float = 0.05
+    max_iterations: int = 15
+    method: str = "max_margin"
+    n_eval_episodes: int = 20
+    seed: int = 0
+    eval_seed: int = 1_000_000
+    select_by: str = "mu_distance"
+    deterministic: bool = False
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise ValueError(f"unknown IRL method {self.method!r}; choose from {METHODS}")
+        if self.select_by not in SELECTION_CRITERIA:
+            raise ValueError(f"unknown selection criterion {self.select_by!r}; choose from {SELECTION_CRITERIA}")
+        if self.epsilon < 0 or self.max_iterations < 1 or self.n_episodes < 1 or self.n_eval_episodes < 1:
+            raise ValueError(f"epsilon must be ≥ 0 and the counts ≥ 1, got {self}")
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    """One entry of the history; iteration 0 is the random policy (no weights, no model).
+
+    :param iteration: index in the history.
+    :param weights: unit-norm w the policy was trained for.
+    :param margin: margin of the solve that gave ``weights``.
+    :param solver: which form gave ``weights`` (``hard_margin``, ``max_t`` or ``projection``).
+    :param mu: μ of the policy (``n_episodes`` episodes), appended to the constraint set.
+    :param mu_stderr: standard error of ``mu``.
+    :param model_path: where the policy was saved, relative to the run folder (so that the folder
+        can be moved), or None.
+    :param evaluation: held-out figures: ``mean_length``, ``median_length``, ``failure_rate``
+        (share of episodes that terminated), ``mu_distance`` (||μ_eval − μ_E||), ``lengths``.
+    """
+
+    iteration: int
+    weights: list[float] | None
+    margin: float | None
+    solver: str | None
+    mu: list[float]
+    mu_stderr: list[float]
+    model_path: str | None
+    evaluation: dict[str, Any]
+
+
+@dataclass
+class IRLResult:
+    """What :meth:`MaxMarginIRL.run` returns.
+
+    :param history: all iterations, in order.
+    :param best: the best trained iteration by ``select_by`` (None if none was trained).
+    :param stop_reason: ``expert_matched``, ``margin``, ``weights_converged`` or ``max_iterations``.
+    :param final_weights: the last solve's weights (None when the found policies matched μ_E).
+    :param final_margin: the last solve's margin.
+    :param best_model: the best policy, when it was trained in this process.
+    """
+
+    history: list[IterationRecord]
+    best: IterationRecord | None
+    stop_reason: str
+    final_weights: list[float] | None
+    final_margin: float | None
+    best_model: TrainedPolicy | None = field(default=None, repr=False)
+
+    @property
+    def n_iterations(self) -> int:
+        """Policies learnt after the random one."""
+        return len(self.history) - 1
+
+
+class MaxMarginIRL:
+    """Algorithm 1 over any :class:`~sb3_slamirl.irl.learners.Learner` and any env with ``info["features"]``.
+
+    :param learner: trains a policy for given weights (TabularQ offline, DQN online, ...).
+    :param env: env on which μ of each policy is estimated (no reward wrapper needed).
+    :param mu_expert: μ_E, shape (k,), or the :class:`FeatureExpectations` it came from.
+    :param config: the settings.
+    :param run_dir: folder of the checkpoint and the models; None keeps everything in memory.
+    :param eval_env: env of the held-out evaluation; None uses ``env`` (with the held-out seeds).
+    :param on_iteration: called with each new record, e.g. to show progress.
+    """
+
+    def __init__(
+        self,
+        learner: Learner,
+        env: gym.Env,
+        mu_expert: np.ndarray | FeatureExpectations,
+        config: IRLConfig | None = None,
+        run_dir: str | Path | None = None,
+        eval_env: gym.Env | None = None,
+        on_iteration: Callable[[IterationRecord], None] | None = None,
+    ) -> None:
+        mu = mu_expert.mu if isinstance(mu_expert, FeatureExpectations) else mu_expert
+        self.mu_expert = np.array(mu, dtype=np.float64)
+        if self.mu_expert.ndim != 1 or not np.all(np.isfinite(self.mu_expert)):
+            raise ValueError(f"mu_expert must be a finite vector, got {self.mu_expert}")
+        self.learner, self.env = learner, env
+        self.eval_env = eval_env if eval_env is not None else env
+        self.config = config or IRLConfig()
+        self.run_dir = None if run_dir is None else Path(run_dir)
+        self.on_iteration = on_iteration
+        self.history: list[IterationRecord] = []
+        self.timings: list[dict[str, float]] = []
+
+    @property
+    def checkpoint_path(self) -> Path | None:
+        """``run_dir/checkpoint.json``, or None without a run folder."""
+        return None if self.run_dir is None else self.run_dir / "checkpoint.json"
+
+    def run(self, resume: bool = False) -> IRLResult:
+        """Run Algorithm 1 to a stop criterion.
+
+        :param resume: continue from ``run_dir``'s checkpoint; without it an existing checkpoint
+            is an error, so that a finished run is never overwritten by accident.
+        :return: the history, the best iteration and why the loop stopped.
+        """
+        cfg = self.config
+        stop = self._load(resume)
+        best_model: TrainedPolicy | None = None
+        best_model_iteration = -1
+        if not self.history:
+            random_policy = RandomPolicy(self.env.observation_space, self.env.action_space, seed=cfg.seed)
+            self._add(0, None, None, None, random_policy, {"learn": 0.0, "solve": 0.0})
+
+        while stop is None:
+            i = len(self.history)
+            t0 = time.perf_counter()
+            mus = np.array([record.mu for record in self.history])
+            try:
+                step = solve_weights(cfg.method, self.mu_expert, mus)
+            except ExpertMatchedError:
+                stop = {"reason": "expert_matched", "weights": None, "margin": None}
+                break
+            w, margin = step.w, float(step.margin)
+            previous = self.history[-1].weights
+            if step.gaps[-1] <= cfg.epsilon:
+                stop = {"reason": "margin", "weights": w.tolist(), "margin": margin}
+            elif previous is not None and float(np.sum((w - np.asarray(previous)) ** 2)) <= cfg.epsilon:
+                stop = {"reason": "weights_converged", "weights": w.tolist(), "margin": margin}
+            elif i > cfg.max_iterations:
+                stop = {"reason": "max_iterations", "weights": w.tolist(), "margin": margin}
+            if stop is not None:
+                break
+            solve_seconds = time.perf_counter() - t0
+
+            t0 = time.perf_counter()
+            model = self.learner.learn(w, seed=cfg.seed + i)
+            learn_seconds = time.perf_counter() - t0
+            record = self._add(
+                i,
+                w,
+                margin,
+                getattr(step, "method", "projection"),
+                model,
+                {
+                    "learn": learn_seconds,
+                    "solve": solve_seconds,
+                },
+            )
+            if self._best() is record:
+                best_model, best_model_iteration = model, i
+
+        assert stop is not None
+        self._checkpoint(stop)
+        best = self._best()
+        return IRLResult(
+            history=list(self.history),
+            best=best,
+            stop_reason=stop["reason"],
+            final_weights=stop["weights"],
+            final_margin=stop["margin"],
+            best_model=best_model if best is not None and best.iteration == best_model_iteration else None,
+        )
+
+    def _add(
+        self,
+        i: int,
+        w: np.ndarray | None,
+        margin: float | None,
+        solver: str | None,
+        model: Any,
+        timing: dict[str, float],
+    ) -> IterationRecord:
+        cfg = self.config
+        t0 = time.perf_counter()
+        estimate = feature_expectations(
+            self.env, model, cfg.n_episodes, cfg.gamma, seed=cfg.seed + 1000 * (i + 1), deterministic=cfg.deterministic
+        )
+        evaluation = feature_expectations(
+            self.eval_env, model, cfg.n_eval_episodes, cfg.gamma, seed=cfg.eval_seed, deterministic=cfg.deterministic
+        )
+        timing = {**timing, "estimate": time.perf_counter() - t0}
+        model_path = None
+        if self.run_dir is not None and w is not None:
+            model_path = f"iteration_{i:03d}/model.zip"
+            with atomic_path(self.run_dir / model_path) as tmp:
+                model.save(tmp)
+        record = IterationRecord(
+            iteration=i,
+            weights=None if w is None else w.tolist(),
+            margin=margin,
+            solver=solver,
+            mu=estimate.mu.tolist(),
+            mu_stderr=estimate.stderr.tolist(),
+            model_path=model_path,
+            evaluation={
+                "mean_length": float(evaluation.lengths.mean()),
+                "median_length": float(np.median(evaluation.lengths)),
+                "failure_rate": float(evaluation.terminated.mean()),
+                "mu_distance": float(np.linalg.norm(evaluation.mu - self.mu_expert)),
+                "lengths": evaluation.lengths.tolist(),
+            },
+        )
+        self.history.append(record)
+        self.timings.append(timing)
+        self._checkpoint(None)
+        if self.on_iteration is not None:
+            self.on_iteration(record)
+        return record
+
+    def _score(self, record: IterationRecord) -> float:
+        if self.config.select_by == "mean_length":
+            return record.evaluation["mean_length"]
+        return -record.evaluation["mu_distance"]
+
+    def _best(self) -> IterationRecord | None:
+        trained = [record for record in self.history if record.weights is not None]
+        # max() keeps the first of equal scores: ties go to the earlier iteration
+        return max(trained, key=self._score) if trained else None
+
+    def _state(self, stop: dict[str, Any] | None) -> dict[str, Any]:
+        return {
+            "config": asdict(self.config),
+            "mu_expert": self.mu_expert.tolist(),
+            "history": [asdict(record) for record in self.history],
+            "timings": self.timings,
+            "stop": stop,
+        }
+
+    def _checkpoint(self, stop: dict[str, Any] | None) -> None:
+        if self.checkpoint_path is not None:
+            write_json(self.checkpoint_path, self._state(stop))
+
+    def _load(self, resume: bool) -> dict[str, Any] | None:
+        path = self.checkpoint_path
+        if path is None or not path.exists():
+            if resume and path is not None:
+                raise FileNotFoundError(f"nothing to resume: no IRL checkpoint at {path}")
+            return None
+        if not resume:
+            raise FileExistsError(f"{path} exists; resume it or choose another run folder")
+        state = read_json(path, "IRL checkpoint")
+        if state.get("config") != asdict(self.config):
+            raise ValueError(f"{path} was written with other settings: {state.get('config')} (now {self.config})")
+        if not np.array_equal(np.asarray(state["mu_expert"]), self.mu_expert):
+            raise ValueError(f"{path} was written for another mu_expert: {state['mu_expert']}")
+        self.history = [IterationRecord(**record) for record in state["history"]]
+        self.timings = list(state["timings"])
+        return state["stop"]
