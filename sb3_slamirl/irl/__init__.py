@@ -6,8 +6,10 @@
 - :func:`max_margin_step` (the paper's QP, cvxpy) and :func:`projection_step` (Abbeel and Ng): new weights.
 - :class:`MaxMarginIRL`: the loop of Algorithm 1 over a :class:`Learner` (:class:`OfflineTabularLearner`,
   :class:`OnlineLearner`), with checkpoints and resume.
+- :class:`IRLCallback`: the same alternation inside one ``model.learn`` of any SB3 algorithm.
 """
 
+from sb3_slamirl.irl.callback import IRLCallback
 from sb3_slamirl.irl.expectations import (
     FeatureExpectations,
     RandomPolicy,
@@ -33,6 +35,7 @@ __all__ = [
     "SELECTION_CRITERIA",
     "ExpertMatchedError",
     "FeatureExpectations",
+    "IRLCallback",
     "IRLConfig",
     "IRLResult",
     "IterationRecord",
