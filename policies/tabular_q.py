@@ -373,7 +373,8 @@ class TabularQ(BaseAlgorithm):
 
         Then an ``SGDRegressor`` over one-hot (state, action) codes is fitted to the immediate
         rewards, and from those coefficients (``coef_init``) to the Q values of the well-visited
-        entries; it sets the entries with fewer than ``min_visits`` transitions.
+        entries; it sets the entries with fewer than ``min_visits`` transitions (to the
+        immediate-reward model alone when no entry is well visited).
 
         :param dataset: an object or mapping with ``observations``, ``actions``,
             ``next_observations``, ``terminations`` and (unless ``rewards`` is given) ``features``
@@ -396,7 +397,7 @@ class TabularQ(BaseAlgorithm):
             raise ValueError(f"n_sweeps and min_visits must be at least 1, got {n_sweeps} and {min_visits}")
         if not 0.0 < learning_rate <= 1.0:
             raise ValueError(f"learning_rate must be in (0, 1], got {learning_rate}")
-        fields = _transition_fields(dataset, need_features=rewards is None or absorbing_features is not None)
+        fields = _transition_fields(dataset, need_features=rewards is None)
         states, _, raw = self._states(fields["observations"])
         next_states, _, _ = self._states(fields["next_observations"])
         actions = self._actions_to_cells(fields["actions"], raw)
@@ -407,12 +408,13 @@ class TabularQ(BaseAlgorithm):
                 f"dataset fields disagree in length: {n} observations, {len(next_states)} next observations, "
                 f"{len(actions)} actions, {len(terminated)} terminations"
             )
-        weights = None if reward_weights is None else check_reward_weights(reward_weights)
-        step_rewards = self._step_rewards(fields, weights, rewards, n)
+        step_rewards, weights = self._step_rewards(fields, reward_weights, rewards, n)
         terminal_value = 0.0
         if absorbing_features is not None:
             if self.gamma >= 1.0:
                 raise ValueError("an absorbing failure state needs gamma < 1")
+            if rewards is not None:
+                raise ValueError("absorbing_features needs a reward from features (reward_weights or the expert's)")
             phi_abs = np.asarray(absorbing_features, dtype=np.float64).reshape(1, -1)
             r_abs = float(expert_reward_from_features(phi_abs)[0] if weights is None else phi_abs[0] @ weights)
             terminal_value = r_abs / (1.0 - self.gamma)
@@ -454,22 +456,28 @@ class TabularQ(BaseAlgorithm):
         return report
 
     def _step_rewards(
-        self, fields: Mapping[str, Any], weights: np.ndarray | None, rewards: np.ndarray | None, n: int
-    ) -> np.ndarray:
+        self, fields: Mapping[str, Any], reward_weights: Any, rewards: np.ndarray | None, n: int
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """Per-transition rewards, and the checked weights (None for Algorithm 2 or given rewards)."""
+        weights = None
         if rewards is not None:
-            if weights is not None:
+            if reward_weights is not None:
                 raise ValueError("pass reward_weights or rewards, not both")
             step = np.asarray(rewards, dtype=np.float64).reshape(-1)
         else:
             features = np.asarray(fields["features"], dtype=np.float64)
-            if features.ndim != 2 or features.shape[1] != len(FEATURE_NAMES):
-                raise ValueError(f"features must have shape (N, {len(FEATURE_NAMES)}), got {features.shape}")
-            step = expert_reward_from_features(features) if weights is None else features @ weights
+            if features.ndim != 2:
+                raise ValueError(f"features must have shape (N, k), got {features.shape}")
+            if reward_weights is None:
+                step = expert_reward_from_features(features)
+            else:
+                weights = check_reward_weights(reward_weights, features.shape[1])
+                step = features @ weights
         if step.shape != (n,):
             raise ValueError(f"expected {n} rewards, got shape {step.shape}")
         if not np.all(np.isfinite(step)):
-            raise ValueError("rewards contain non-finite values")
-        return step
+            raise ValueError("rewards contain non-finite values (check the dataset's features)")
+        return step, weights
 
     def _sgd_fill(self, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray) -> np.ndarray:
         """Set the entries that are not ``reliable`` by SGD regression; return the mask of those set."""
@@ -478,8 +486,8 @@ class TabularQ(BaseAlgorithm):
         q = self.q_table
         n_states, n_actions = q.shape
         rare = ~reliable
-        if not rare.any() or not reliable.any():
-            return np.zeros(q.shape, dtype=bool)
+        if not rare.any():
+            return rare
         # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
         # from the well-visited entries to the rare ones of the same row or column.
         codes = np.zeros((q.size, n_states + n_actions))
@@ -490,14 +498,15 @@ class TabularQ(BaseAlgorithm):
         seen = visits > 0
         mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]
         seed = None if self.seed is None else int(self.seed)
-        reward_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
-        q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6)
-        q_model.fit(
-            codes[reliable.reshape(-1)],
-            q.reshape(-1)[reliable.reshape(-1)],
-            coef_init=reward_model.coef_,
-            intercept_init=reward_model.intercept_,
-        )
+        q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
+        if reliable.any():
+            # Start from the immediate-reward model and fit the well-visited Q values (section 4.1).
+            q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(
+                codes[reliable.reshape(-1)],
+                q.reshape(-1)[reliable.reshape(-1)],
+                coef_init=q_model.coef_,
+                intercept_init=q_model.intercept_,
+            )
         q.reshape(-1)[rare.reshape(-1)] = q_model.predict(codes[rare.reshape(-1)])
         return rare
 
@@ -571,15 +580,17 @@ class TabularQ(BaseAlgorithm):
         return model
 
 
-def check_reward_weights(weights: Any) -> np.ndarray:
-    """Reward weights as a float64 vector, one per feature of :data:`FEATURE_NAMES`.
+def check_reward_weights(weights: Any, n_features: int = len(FEATURE_NAMES)) -> np.ndarray:
+    """Reward weights as a float64 vector, one per feature.
 
     :param weights: the weights.
+    :param n_features: the number of features (5 on ActiveSlam, :data:`FEATURE_NAMES`).
     :raises ValueError: wrong length or non-finite entries.
     """
     w = np.asarray(weights, dtype=np.float64)
-    if w.shape != (len(FEATURE_NAMES),):
-        raise ValueError(f"reward weights must have shape ({len(FEATURE_NAMES)},) for {FEATURE_NAMES}, got {w.shape}")
+    if w.shape != (n_features,):
+        names = f" for {FEATURE_NAMES}" if n_features == len(FEATURE_NAMES) else ""
+        raise ValueError(f"reward weights must have shape ({n_features},){names}, got {w.shape}")
     if not np.all(np.isfinite(w)):
         raise ValueError(f"reward weights must be finite, got {w}")
     return w
@@ -616,12 +627,43 @@ def _raw_spaces(env: GymEnv) -> tuple[spaces.Space | None, spaces.Space | None]:
 
 
 def _wrap_tabular(env: GymEnv, discretizer: Discretizer) -> GymEnv:
-    """Put a raw ActiveSlam env behind Table 1's spaces; an env that is already tabular is kept."""
+    """Put a raw env behind the table's spaces; an env that is already tabular is kept.
+
+    The env's own ``TableOneDiscretizer`` uses ``TableOneWrapper``; any other discretiser (with
+    ``n_states`` and ``n_actions``) uses :class:`DiscretizedEnv`.
+    """
     if isinstance(env.observation_space, spaces.Discrete):
         return env
     if isinstance(env, VecEnv):
-        raise ValueError("wrap each env with sb3_slamirl.envs.tabular.TableOneWrapper before vectorising it")
-    from sb3_slamirl.envs.tabular import TableOneWrapper
+        raise ValueError("wrap each env in a tabular wrapper (e.g. TableOneWrapper) before vectorising it")
+    from sb3_slamirl.envs.tabular import TableOneDiscretizer, TableOneWrapper
 
     assert isinstance(env, gym.Env)
-    return TableOneWrapper(env, discretizer)
+    if type(discretizer) is TableOneDiscretizer:
+        return TableOneWrapper(env)
+    return DiscretizedEnv(env, discretizer)
+
+
+class DiscretizedEnv(gym.Wrapper):
+    """Exposes a discretiser's cells as ``Discrete`` spaces; a cell's env action is drawn from ``np_random``.
+
+    :param env: the raw env.
+    :param discretizer: a :class:`Discretizer` with ``n_states`` and ``n_actions`` attributes.
+    """
+
+    def __init__(self, env: gym.Env, discretizer: Any) -> None:
+        super().__init__(env)
+        self.discretizer = discretizer
+        self.observation_space = spaces.Discrete(int(discretizer.n_states))
+        self.action_space = spaces.Discrete(int(discretizer.n_actions))
+
+    def reset(self, **kwargs: Any) -> tuple[int, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        return self.discretizer.state(obs), info
+
+    def step(self, action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
+        options = np.atleast_1d(np.asarray(self.discretizer.env_actions(int(action))))
+        env_action = int(options[self.env.unwrapped.np_random.integers(len(options))])
+        obs, reward, terminated, truncated, info = self.env.step(env_action)
+        info["env_action"] = env_action
+        return self.discretizer.state(obs), reward, terminated, truncated, info
