@@ -419,19 +419,23 @@ class Recorder:
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
 
-        fig, ax = plt.subplots(figsize=(6, 6), dpi=120)
+        fig, ax = plt.subplots(figsize=(6, 6.6), dpi=120)
         spec = self.map_spec
         if spec is not None:
             xmin, xmax, ymin, ymax = spec.bounds
             ax.imshow(
-                spec.occupancy,
+                np.ma.masked_equal(np.asarray(spec.occupancy, dtype=float), 0.0),  # free cells stay transparent
                 origin="lower",
                 extent=(xmin, xmax, ymin, ymax),
                 cmap="Greys",
-                alpha=0.25,
+                alpha=0.3,
                 vmin=0,
                 vmax=1,
             )
+            floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
+            for (x0, x1, y0, y1), texture in floor:
+                if not _low_texture(texture):
+                    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="wheat", alpha=0.5, lw=0, zorder=0))
             for wall in spec.walls:
                 ax.plot(*zip(wall.start, wall.end), color="silver" if _low_texture(wall.texture) else "black", lw=2.5)
             for name, (x, y, yaw) in spec.starts.items():
@@ -483,11 +487,11 @@ class Recorder:
         ax.set_ylabel("y [m]")
         ax.set_title(title if title is not None else (spec.name if spec is not None else "run"))
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper right", fontsize=7)
+            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=7, frameon=False)
         fig.tight_layout()
         png_path = Path(png_path)
         with atomic_path(png_path) as tmp:
-            fig.savefig(tmp, format="png")
+            fig.savefig(tmp, format="png", bbox_inches="tight")
         plt.close(fig)
         return png_path
 
@@ -554,6 +558,23 @@ class Recorder:
                     colors=[(200, 200, 200) if _low_texture(w.texture) else (70, 70, 70) for w in spec.walls],
                     labels=[w.texture or "untextured" for w in spec.walls],
                     show_labels=False,
+                ),
+                static=True,
+            )
+        # Textured floor is what keeps a downward-looking view trackable: tint it, leave plain floor bare.
+        floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
+        textured = [bounds for bounds, texture in floor if not _low_texture(texture)]
+        if textured:
+            b = np.array(textured, dtype=float)
+            self._rec.log(
+                "/world/floor_plan/textured_floor",
+                rr.Boxes3D(
+                    centers=np.column_stack([(b[:, 0] + b[:, 1]) / 2, (b[:, 2] + b[:, 3]) / 2, np.full(len(b), -0.01)]),
+                    half_sizes=np.column_stack(
+                        [(b[:, 1] - b[:, 0]) / 2, (b[:, 3] - b[:, 2]) / 2, np.full(len(b), 0.005)]
+                    ),
+                    colors=[(235, 215, 170, 110)],
+                    fill_mode="solid",
                 ),
                 static=True,
             )
