@@ -348,12 +348,8 @@ class Recorder:
         }
         if q_value is not None:
             values["q_value"] = q_value
-        frame = max(self._next_frame - 1, 0)
         for name, value in values.items():
-            steps, frames, series = self._pending_metrics.setdefault(name, ([], [], []))
-            steps.append(step)
-            frames.append(frame)
-            series.append(float(value))
+            self._queue_metric(name, step, value)
         if len(self._pending_metrics["reward"][0]) >= self.metrics_every:
             self._send_metrics()
 
@@ -384,17 +380,23 @@ class Recorder:
         strip = np.column_stack([self.path_xy, np.full(len(self.path_xy), 0.02)])
         self._rec.log("/world/plan/path", rr.LineStrips3D([strip], colors=[(180, 0, 200)], radii=[0.02]))
 
-    def log_decision(self, step_index: int, xy: Sequence[float], safe: bool, reason: str = "") -> None:
+    def log_decision(
+        self, step_index: int, xy: Sequence[float], safe: bool, reason: str = "", q_value: float | None = None
+    ) -> None:
         """Mark a planner decision where it happened; all decisions so far stay visible.
 
-        :param step_index: the step the decision was taken at (the env's counter).
+        :param step_index: the step the decision is for (the env's counter of the step it starts).
         :param xy: robot position ``(x, y)`` at the decision, world metres.
         :param safe: whether the action was judged SLAM-safe.
         :param reason: why, e.g. ``"Q below threshold"``; shown as the point's label and in ``/events``.
+        :param q_value: Q of the chosen action, where the planner consulted a model: goes to
+            ``/metrics/q_value`` (the env's ``log_step`` does not know it).
         """
         self._check_open()
         step = self._step_time(step_index)
         self._rec.set_time("step", sequence=step)
+        if q_value is not None:
+            self._queue_metric("q_value", step, q_value)
         self.decisions.append((step, float(xy[0]), float(xy[1]), bool(safe), reason))
         positions = [(x, y, 0.03) for _, x, y, _, _ in self.decisions]
         colors = [_SAFE_COLOR if ok else _UNSAFE_COLOR for _, _, _, ok, _ in self.decisions]
@@ -506,6 +508,12 @@ class Recorder:
         if not self.episodes:
             self.episodes.append(_Episode())
         return self.episodes[-1]
+
+    def _queue_metric(self, name: str, step: int, value: float) -> None:
+        steps, frames, series = self._pending_metrics.setdefault(name, ([], [], []))
+        steps.append(step)
+        frames.append(max(self._next_frame - 1, 0))  # the latest frame, as a log call would stamp it
+        series.append(float(value))
 
     def _send_metrics(self) -> None:
         # One columnar call per series instead of one log call per value: a log call costs ~0.1 ms.
