@@ -67,6 +67,15 @@ def test_demonstrations_as_trajectories_minari_episodes_or_arrays():
         result = demonstration_feature_expectations(demos, gamma=0.5)
         np.testing.assert_allclose(result.mu, expected)
         assert result.lengths.tolist() == [3]
+    # flat transitions of two episodes, as the collected dataset holds them
+    flat = SimpleNamespace(
+        features=np.vstack([phi, phi[:2]]),
+        episode=np.array([0, 0, 0, 1, 1]),
+        terminations=np.array([False, False, True, False, False]),
+    )
+    result = demonstration_feature_expectations(flat, gamma=0.5)
+    np.testing.assert_allclose(result.episode_mus, [expected, discounted_feature_sum(phi[:2], 0.5)])
+    assert result.terminated.tolist() == [True, False]
 
 
 def test_bad_demonstrations_are_clear_errors():

@@ -255,15 +255,19 @@ def demonstration_feature_expectations(demonstrations: Iterable[Any], gamma: flo
       and ``terminations`` marks failure;
     - a plain (T, k) array of per-step features (counted as ending in termination).
 
-    A Minari dataset itself can be passed: its ``iterate_episodes()`` is used.
+    A dataset can be passed whole: a Minari dataset (its ``iterate_episodes()`` is used), or flat
+    transitions with ``features``, ``episode`` (episode index per row) and ``terminations``
+    arrays, as ``sb3_slamirl.data.TransitionDataset`` has.
 
-    :param demonstrations: the episodes, or a dataset with ``iterate_episodes()``.
+    :param demonstrations: the episodes, or a dataset.
     :param gamma: discount factor; use the learner's, so that μ_E and every μ_j agree.
     :return: μ_E with per-episode sums, lengths and terminations.
     """
     gamma = _check_gamma(gamma)
     if hasattr(demonstrations, "iterate_episodes"):
         demonstrations = demonstrations.iterate_episodes()
+    elif all(hasattr(demonstrations, name) for name in ("features", "episode", "terminations")):
+        demonstrations = _split_flat(demonstrations)
     episode_mus, lengths, terminated = [], [], []
     for index, demo in enumerate(demonstrations):
         phi, term = _demonstration_features(demo, index)
@@ -276,6 +280,29 @@ def demonstration_feature_expectations(demonstrations: Iterable[Any], gamma: flo
     if len(widths) > 1:
         raise ValueError(f"demonstrations have features of different lengths: {sorted(widths)}")
     return _collect(episode_mus, lengths, terminated)
+
+
+def _split_flat(dataset: Any) -> list[Any]:
+    features = np.asarray(dataset.features, dtype=np.float64)
+    episode = np.asarray(dataset.episode)
+    terminations = np.asarray(dataset.terminations, dtype=bool)
+    if not len(features) == len(episode) == len(terminations):
+        raise ValueError(
+            f"dataset fields disagree in length: {len(features)} features, {len(episode)} episode indices, "
+            f"{len(terminations)} terminations"
+        )
+    # rows of one episode are contiguous; split where the episode index changes
+    starts = np.flatnonzero(np.r_[True, episode[1:] != episode[:-1]])
+    ends = np.r_[starts[1:], len(episode)]
+    return [
+        _FlatEpisode(infos={"features": features[a:b]}, terminations=terminations[a:b]) for a, b in zip(starts, ends)
+    ]
+
+
+@dataclass(frozen=True)
+class _FlatEpisode:
+    infos: dict[str, np.ndarray]
+    terminations: np.ndarray
 
 
 def _demonstration_features(demo: Any, index: int) -> tuple[np.ndarray, bool]:

@@ -48,7 +48,8 @@ class IRLConfig:
     :param epsilon: ε of both stop tests of Algorithm 1 (margin, and squared weight change).
     :param max_iterations: most policies to learn after the random one.
     :param method: ``"max_margin"`` (the paper) or ``"projection"`` (Abbeel and Ng).
-    :param n_eval_episodes: held-out evaluation episodes per policy.
+    :param n_eval_episodes: held-out evaluation episodes per policy; 0 skips them and takes the
+        figures from the μ episodes instead (cheaper, but not held out).
     :param seed: base seed; iteration ``i`` learns with ``seed + i`` and estimates μ with
         ``seed + 1000 * (i + 1)`` (episode ``e`` adds ``e``).
     :param eval_seed: first seed of the held-out evaluation episodes, the same for every policy.
@@ -72,7 +73,7 @@ class IRLConfig:
             raise ValueError(f"unknown IRL method {self.method!r}; choose from {METHODS}")
         if self.select_by not in SELECTION_CRITERIA:
             raise ValueError(f"unknown selection criterion {self.select_by!r}; choose from {SELECTION_CRITERIA}")
-        if self.epsilon < 0 or self.max_iterations < 1 or self.n_episodes < 1 or self.n_eval_episodes < 1:
+        if self.epsilon < 0 or self.max_iterations < 1 or self.n_episodes < 1 or self.n_eval_episodes < 0:
             raise ValueError(f"epsilon must be ≥ 0 and the counts ≥ 1, got {self}")
 
 
@@ -137,6 +138,9 @@ class MaxMarginIRL:
     :param run_dir: folder of the checkpoint and the models; None keeps everything in memory.
     :param eval_env: env of the held-out evaluation; None uses ``env`` (with the held-out seeds).
     :param on_iteration: called with each new record, e.g. to show progress.
+    :param estimator: ``estimator(model, n_episodes, seed) -> FeatureExpectations`` replaces
+        :func:`feature_expectations` on ``env``/``eval_env``, e.g. to spread episodes over several
+        maps as μ_E was measured. It must be deterministic given ``seed``.
     """
 
     def __init__(
@@ -148,6 +152,7 @@ class MaxMarginIRL:
         run_dir: str | Path | None = None,
         eval_env: gym.Env | None = None,
         on_iteration: Callable[[IterationRecord], None] | None = None,
+        estimator: Callable[[Any, int, int], FeatureExpectations] | None = None,
     ) -> None:
         mu = mu_expert.mu if isinstance(mu_expert, FeatureExpectations) else mu_expert
         self.mu_expert = np.array(mu, dtype=np.float64)
@@ -158,6 +163,7 @@ class MaxMarginIRL:
         self.config = config or IRLConfig()
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.on_iteration = on_iteration
+        self.estimator = estimator
         self.history: list[IterationRecord] = []
         self.timings: list[dict[str, float]] = []
 
@@ -242,12 +248,10 @@ class MaxMarginIRL:
     ) -> IterationRecord:
         cfg = self.config
         t0 = time.perf_counter()
-        estimate = feature_expectations(
-            self.env, model, cfg.n_episodes, cfg.gamma, seed=cfg.seed + 1000 * (i + 1), deterministic=cfg.deterministic
-        )
-        evaluation = feature_expectations(
-            self.eval_env, model, cfg.n_eval_episodes, cfg.gamma, seed=cfg.eval_seed, deterministic=cfg.deterministic
-        )
+        estimate = self._estimate(self.env, model, cfg.n_episodes, cfg.seed + 1000 * (i + 1))
+        evaluation = estimate
+        if cfg.n_eval_episodes > 0:
+            evaluation = self._estimate(self.eval_env, model, cfg.n_eval_episodes, cfg.eval_seed)
         timing = {**timing, "estimate": time.perf_counter() - t0}
         model_path = None
         if self.run_dir is not None and w is not None:
@@ -276,6 +280,12 @@ class MaxMarginIRL:
         if self.on_iteration is not None:
             self.on_iteration(record)
         return record
+
+    def _estimate(self, env: gym.Env, model: Any, n_episodes: int, seed: int) -> FeatureExpectations:
+        if self.estimator is not None:
+            return self.estimator(model, n_episodes, seed)
+        cfg = self.config
+        return feature_expectations(env, model, n_episodes, cfg.gamma, seed=seed, deterministic=cfg.deterministic)
 
     def _score(self, record: IterationRecord) -> float:
         if self.config.select_by == "mean_length":
