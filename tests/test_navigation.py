@@ -3,12 +3,16 @@
 from __future__ import annotations
 
 import itertools
+from collections.abc import Iterator
 
 import numpy as np
 import pytest
+from sb3_slamirl.envs.active_slam import ActiveSlamEnv
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
+from sb3_slamirl.envs.tabular import TableOneDiscretizer
+from sb3_slamirl.policies import TabularQ
 
-from sb3_slamirl.navigation.follower import ActionTable, Odometry, WaypointFollower, predict_poses
+from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import (
     UnreachableGoalError,
     astar,
@@ -90,57 +94,48 @@ def test_follower_picks_the_action_towards_the_path() -> None:
     assert points_free(spec, predict_poses(near_wall, ACTIONS, 1.0)[best][None, :2])[0]
 
 
-def test_regular_planner_drives_odometry_to_the_goal() -> None:
+def test_regular_planner_drives_to_the_goal_on_the_motion_model() -> None:
     spec = _two_rooms()
-    start = np.array([1.0, 1.0, 0.0])
+    pose = np.array([1.0, 1.0, 0.0])
     planner = RegularPlanner(spec, (8.0, 5.0), ACTIONS, step_length=0.5)
-    odometry = Odometry(start, ACTIONS, 0.5)
-    pose = start
     for _ in range(80):
         if np.hypot(pose[0] - 8.0, pose[1] - 5.0) < 0.5:
             break
         assert spec.is_free(pose[0], pose[1])
-        pose = odometry.update(planner.act(np.zeros(1), pose).action)
+        action = planner.act(np.zeros(14), pose).action
+        pose = predict_poses(pose, ACTIONS, 0.5)[action]
     assert np.hypot(pose[0] - 8.0, pose[1] - 5.0) < 0.5
 
 
-class _FixedQ:
-    """A Q row per state that makes big turns and forward moves unsafe, as a model might learn."""
-
-    def __init__(self, row: np.ndarray) -> None:
-        self.row = row
-
-    def q_values(self, observation: np.ndarray) -> np.ndarray:
-        return self.row
+@pytest.fixture(scope="module")
+def table_one_model() -> Iterator[TabularQ]:
+    """A real TabularQ on Table 1's spaces (its env is built, never reset: nothing is rendered)."""
+    env = ActiveSlamEnv(map_name="map1", width=64, height=48)
+    yield TabularQ("TabularPolicy", env, seed=0)
+    env.close()
 
 
-class _Fold:
-    """Table 1's action fold: direction × |turn| bin of 1.5 degrees."""
-
-    def action(self, env_action: int) -> int:
-        direction = 0 if env_action < 37 else 1
-        return direction * 20 + min(int(abs(TURNS[env_action % 37]) / 1.5), 19)
-
-
-def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe() -> None:
+def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe(table_one_model: TabularQ) -> None:
     spec = MapSpec("open", [], (0.0, 10.0, 0.0, 4.0))
-    row = np.full(40, -1.0)
-    row[20:40] = 0.5  # every backward move is safe, no forward move is
-    row[20 + 8 :] = -1.0  # ... up to 12 degrees of turn
-    planner = SlamSafePlanner(spec, (9.0, 2.0), ACTIONS, 1.0, _FixedQ(row), _Fold(), threshold=-0.2)
+    fold = TableOneDiscretizer()
+    obs = np.zeros(14, dtype=np.float32)  # ΔFOV 0: Table 1 state 0
+    row = table_one_model.q_table[0]  # a view: writing it sets the model's Q
+    row[:] = -1.0
+    row[20:28] = 0.5  # only backward moves turning less than 12 degrees are safe
+    planner = SlamSafePlanner(spec, (9.0, 2.0), ACTIONS, 1.0, table_one_model, fold, threshold=-0.2)
     pose = np.array([3.0, 2.0, np.radians(10.0)])
-    decision = planner.act(np.zeros(1), pose)
+    decision = planner.act(obs, pose)
     assert not decision.safe and decision.preferred != decision.action
     assert ACTIONS.directions[decision.preferred] == 1
     assert ACTIONS.directions[decision.action] == -1 and abs(ACTIONS.turns_deg[decision.action]) < 12.0
     # It is the best aligned of the safe actions.
     costs = planner.follower.costs(pose)
-    safe = [a for a in range(74) if row[_Fold().action(a)] >= -0.2]
+    safe = [a for a in range(74) if row[fold.action(a)] >= -0.2]
     assert decision.action == min(safe, key=lambda a: costs[a])
     assert decision.q_value == 0.5
     # With the preferred action safe, it simply follows the path.
     row[:] = 1.0
-    decision = planner.act(np.zeros(1), pose)
+    decision = planner.act(obs, pose)
     assert decision.safe and decision.action == decision.preferred
 
 

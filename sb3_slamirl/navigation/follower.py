@@ -1,10 +1,10 @@
 """Waypoint following with the env's discrete actions, and the robot's own pose estimates.
 
-Every action of ``Discrete(74)`` turns the heading by ``turn`` and then moves one step of
-``step_length`` forward or backward. The follower predicts where each action would take the
-robot from its believed pose and ranks the actions by how well they bring it onto the global
-path: distance to a look-ahead point on the curve plus a heading term that prefers facing along
-the path. The same ranking serves the regular planner (take the best) and the SLAM-safe planner
+Every action of ``Discrete(74)`` drives an arc of ``step_length`` forward or backward while the
+heading turns by ``turn``. The follower predicts where each action would take the robot from its
+believed pose and ranks the actions by how well they bring it onto the global path: distance to
+a look-ahead point on the curve plus a heading term that prefers facing along the path, looking
+two steps ahead. The same ranking serves the regular planner (take the best) and the SLAM-safe planner
 (take the best that passes the Q check).
 """
 
@@ -16,10 +16,18 @@ from dataclasses import dataclass
 import numpy as np
 from evo.core.geometry import umeyama_alignment
 
+from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
-from sb3_slamirl.navigation.path import GlobalPath, points_free
+from sb3_slamirl.navigation.path import GlobalPath, inflate, points_free
 
 _COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
+_CLEARANCE_PENALTY = 5.0  # metres: ranks an action that grazes a wall after those that keep clear
+_BUMP_RADIUS = 0.3  # metres: a bump blocks similar motions started this close to it
+_BUMP_COS = math.cos(math.radians(30.0))  # ... whose direction is within 30 degrees of the bumped one
+_BUMP_MEMORY = 4  # only the latest bumps count: older ones were made under a different pose error
+_ODOM_X, _ODOM_Y, _ODOM_COS, _ODOM_SIN = (
+    OBSERVATION_NAMES.index(name) for name in ("odom_x", "odom_y", "odom_cos_yaw", "odom_sin_yaw")
+)
 
 
 @dataclass(frozen=True)
@@ -47,18 +55,47 @@ class ActionTable:
         return len(self.directions)
 
 
-def predict_poses(pose: np.ndarray, actions: ActionTable, step_length: float) -> np.ndarray:
-    """Pose ``(x, y, yaw)`` after each action from ``pose``: turn first, then move one step.
+def predict_poses(pose: np.ndarray, actions: ActionTable, step_length: float, fraction: float = 1.0) -> np.ndarray:
+    """Pose ``(x, y, yaw)`` after each action from ``pose``, on the env's motion model.
 
-    :param pose: ``(x, y, yaw_rad)``.
+    An action drives a circular arc of ``step_length`` forward or backward while the heading
+    turns by ``turn`` (``ActiveSlamEnv``'s kinematics, without its noise or wall stops).
+
+    :param pose: ``(x, y, yaw_rad)``, or a stack of them ``(..., 3)`` (broadcast against the actions).
     :param actions: the action table.
     :param step_length: length of one step, metres.
-    :return: shape ``(n_actions, 3)``.
+    :param fraction: part of the arc driven, 0 to 1.
+    :return: shape ``(..., n_actions, 3)``.
     """
-    yaw = pose[2] + np.radians(actions.turns_deg)
-    dx = actions.directions * step_length * np.cos(yaw)
-    dy = actions.directions * step_length * np.sin(yaw)
-    return np.column_stack([pose[0] + dx, pose[1] + dy, yaw])
+    pose = np.asarray(pose, dtype=float)[..., None, :]
+    x, y, yaw = pose[..., 0], pose[..., 1], pose[..., 2]
+    dyaw = np.radians(actions.turns_deg) * fraction
+    s = actions.directions * step_length * fraction
+    straight = np.abs(dyaw) < 1e-9
+    safe_dyaw = np.where(straight, 1.0, dyaw)
+    # Exact integration of a constant-curvature arc; its limit for zero turn is the straight line.
+    dx = np.where(straight, s * np.cos(yaw), s / safe_dyaw * (np.sin(yaw + dyaw) - np.sin(yaw)))
+    dy = np.where(straight, s * np.sin(yaw), s / safe_dyaw * (np.cos(yaw) - np.cos(yaw + dyaw)))
+    return np.stack(np.broadcast_arrays(x + dx, y + dy, np.remainder(yaw + dyaw + np.pi, 2 * np.pi) - np.pi), axis=-1)
+
+
+def odometry_pose(observation: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """The env's odometry as a world pose: its reading, relative to the start, composed with the start.
+
+    The env integrates the commanded motions up to where the bumper stopped them, so this drifts
+    from the truth under actuation noise as wheel odometry does.
+
+    :param observation: the env's vector observation (``odom_x``, ``odom_y`` in units of 10 m, and
+        the heading's cosine and sine, relative to the pose where the episode began).
+    :param start: the start pose ``(x, y, yaw_rad)`` in the floor plan.
+    """
+    vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+    ox, oy = 10.0 * vector[_ODOM_X], 10.0 * vector[_ODOM_Y]
+    oyaw = math.atan2(vector[_ODOM_SIN], vector[_ODOM_COS])
+    c, s = math.cos(start[2]), math.sin(start[2])
+    return np.array(
+        [start[0] + c * ox - s * oy, start[1] + s * ox + c * oy, math.remainder(start[2] + oyaw, 2 * math.pi)]
+    )
 
 
 class WaypointFollower:
@@ -71,6 +108,11 @@ class WaypointFollower:
     :param lookahead: distance along the path from the robot's projection to its target point;
         default one step, so the best action lands on the curve.
     :param heading_weight: weight of the heading term, in metres per unit of ``(1 - cos Δyaw) / 2``.
+    :param goal_radius: an action that ends this close to the goal wins outright, metres.
+    :param clearance: margin around the walls that the robot avoids where it can, metres: its pose
+        estimate drifts, so an arc planned to graze a wall may hit it.
+    :param bumps: where the robot bumped into a wall it did not expect, as ``(x, y, ux, uy)``
+        (position and unit direction of the blocked motion); shared with the planner across replans.
     """
 
     def __init__(
@@ -81,6 +123,9 @@ class WaypointFollower:
         map_spec: MapSpec,
         lookahead: float | None = None,
         heading_weight: float = 0.5,
+        goal_radius: float = 0.5,
+        clearance: float = 0.2,
+        bumps: list[tuple[float, float, float, float]] | None = None,
     ) -> None:
         self.path = path
         self.actions = actions
@@ -88,6 +133,9 @@ class WaypointFollower:
         self.map_spec = map_spec
         self.lookahead = step_length if lookahead is None else lookahead
         self.heading_weight = heading_weight
+        self.goal_radius = goal_radius
+        self._cautious = inflate(map_spec, clearance) if clearance > 0 else None
+        self.bumps = [] if bumps is None else bumps
         self.progress = 0.0  # arc length reached so far; the projection only searches near it
 
     def _project(self, xy: np.ndarray) -> float:
@@ -101,30 +149,79 @@ class WaypointFollower:
         self.progress = max(self.progress, s)
         return s
 
-    def target(self, pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The look-ahead point and the path's unit tangent there.
+    def target(self, pose: np.ndarray, steps: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """The look-ahead point ``steps`` look-aheads along the path, and the path's unit tangent there.
 
         :param pose: believed ``(x, y, yaw_rad)``.
+        :param steps: how many look-ahead distances beyond the robot's projection onto the path.
         """
-        return self.path.point_at(self._project(pose[:2]) + self.lookahead)
+        return self.path.point_at(self._project(pose[:2]) + steps * self.lookahead)
+
+    def _step_cost(self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Poses after each action from ``start`` and their cost: distance to ``point``, heading
+        misalignment with ``tangent``, and a penalty for an arc that meets a wall."""
+        nxt = predict_poses(start, self.actions, self.step_length)
+        cost = np.hypot(nxt[..., 0] - point[0], nxt[..., 1] - point[1])
+        misalignment = (1.0 - (np.cos(nxt[..., 2]) * tangent[0] + np.sin(nxt[..., 2]) * tangent[1])) / 2.0
+        cost = cost + self.heading_weight * misalignment
+        # Sample each arc every half cell: one step spans many cells, and a wall corner is thin.
+        blocked = np.zeros(nxt.shape[:-1], dtype=bool)
+        grazing = np.zeros(nxt.shape[:-1], dtype=bool)
+        n = max(2, math.ceil(2 * self.step_length / self.map_spec.resolution))
+        for w in np.linspace(1.0 / n, 1.0, n):
+            mid = (predict_poses(start, self.actions, self.step_length, w) if w < 1.0 else nxt)[..., :2].reshape(-1, 2)
+            blocked |= ~points_free(self.map_spec, mid).reshape(blocked.shape)
+            if self._cautious is not None:
+                grazing |= ~points_free(self._cautious, mid).reshape(grazing.shape)
+        blocked |= self._bumped(start, nxt)
+        return nxt, cost + _COLLISION_PENALTY * blocked + _CLEARANCE_PENALTY * grazing
+
+    def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
+        """Which motions from ``start`` to ``nxt`` repeat a remembered bump."""
+        hit = np.zeros(nxt.shape[:-1], dtype=bool)
+        motion = nxt[..., :2] - np.asarray(start)[..., None, :2]
+        motion /= np.maximum(np.linalg.norm(motion, axis=-1, keepdims=True), 1e-9)
+        for bx, by, ux, uy in self.bumps[-_BUMP_MEMORY:]:
+            near = np.hypot(start[..., 0] - bx, start[..., 1] - by) < _BUMP_RADIUS
+            hit |= near[..., None] & (motion[..., 0] * ux + motion[..., 1] * uy > _BUMP_COS)
+        return hit
+
+    def note_bump(self, pose: np.ndarray, previous_pose: np.ndarray, action: int) -> None:
+        """Remember that ``action`` from ``previous_pose`` hit a wall, leaving the robot at ``pose``.
+
+        :param pose: believed pose now.
+        :param previous_pose: believed pose before the action.
+        :param action: the action that bumped.
+        """
+        end = predict_poses(previous_pose, self.actions, self.step_length)[action]
+        u = end[:2] - np.asarray(previous_pose)[:2]
+        u /= max(float(np.hypot(*u)), 1e-9)
+        self.bumps.append((float(pose[0]), float(pose[1]), float(u[0]), float(u[1])))
 
     def costs(self, pose: np.ndarray) -> np.ndarray:
         """Cost of each action from ``pose``: lower is better aligned with the path.
 
+        The cost looks two steps ahead: this step's cost towards the look-ahead point plus the
+        best next step's cost towards the point one look-ahead further. With at most 27° of turn
+        per metre, that is what lets the robot set up a sharp corner, or back up and turn, instead
+        of driving greedily into the wall. An action that reaches the goal radius costs its
+        distance to the goal alone.
+
         :param pose: believed ``(x, y, yaw_rad)``.
         :return: shape ``(n_actions,)``.
         """
-        point, tangent = self.target(pose)
-        nxt = predict_poses(pose, self.actions, self.step_length)
-        cost = np.hypot(nxt[:, 0] - point[0], nxt[:, 1] - point[1])
-        misalignment = (1.0 - (np.cos(nxt[:, 2]) * tangent[0] + np.sin(nxt[:, 2]) * tangent[1])) / 2.0
-        cost += self.heading_weight * misalignment
-        # Sample each motion at a few points: one step is several grid cells long.
-        blocked = np.zeros(len(nxt), dtype=bool)
-        for w in (0.25, 0.5, 0.75, 1.0):
-            mid = pose[:2] + w * (nxt[:, :2] - pose[:2])
-            blocked |= ~points_free(self.map_spec, mid)
-        return cost + _COLLISION_PENALTY * blocked
+        pose = np.asarray(pose, dtype=float)
+        point1, tangent1 = self.target(pose, 1.0)
+        point2, tangent2 = self.target(pose, 2.0)
+        first, cost1 = self._step_cost(pose, point1, tangent1)
+        _, cost2 = self._step_cost(first, point2, tangent2)
+        cost2 = cost2.min(axis=1)
+        cost = cost1 + cost2
+        goal = self.path.goal
+        reached = np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < self.goal_radius
+        reached &= cost1 < _COLLISION_PENALTY
+        cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
+        return cost
 
     def ranked(self, pose: np.ndarray) -> np.ndarray:
         """Action indices from best to worst aligned with the path.
@@ -146,33 +243,6 @@ class WaypointFollower:
         :param pose: believed ``(x, y, yaw_rad)``.
         """
         return self.path.project(pose[:2])[1]
-
-
-class Odometry:
-    """Dead reckoning of the commanded actions from the known start pose.
-
-    The env perturbs the executed motion with its actuation noise and stops it short at walls, so
-    this estimate drifts from the true pose just as wheel odometry does.
-
-    :param start: start pose ``(x, y, yaw_rad)`` from the floor plan.
-    :param actions: the action table.
-    :param step_length: the env's step length, metres.
-    """
-
-    def __init__(self, start: np.ndarray, actions: ActionTable, step_length: float) -> None:
-        self.pose = np.asarray(start, dtype=float).copy()
-        self.actions = actions
-        self.step_length = step_length
-
-    def update(self, action: int) -> np.ndarray:
-        """Integrate one commanded action and return the new pose estimate.
-
-        :param action: the env action just executed.
-        """
-        one = ActionTable(self.actions.directions[[action]], self.actions.turns_deg[[action]])
-        self.pose = predict_poses(self.pose, one, self.step_length)[0]
-        self.pose[2] = math.remainder(self.pose[2], 2 * math.pi)
-        return self.pose
 
 
 class TrackerPose:

@@ -187,6 +187,17 @@ def nearest_free_cell(map_spec: MapSpec, x: float, y: float, max_distance: float
     return (int(free_rc[i, 0]), int(free_rc[i, 1])) if d[i] <= max_distance else None
 
 
+def inflate(map_spec: MapSpec, clearance: float) -> MapSpec:
+    """A copy of ``map_spec`` whose occupancy grid is dilated by ``clearance`` metres.
+
+    :param map_spec: the floor plan.
+    :param clearance: extra margin around the (already robot-inflated) walls, metres.
+    """
+    radius = math.ceil(clearance / map_spec.resolution)
+    disk = np.hypot(*np.mgrid[-radius : radius + 1, -radius : radius + 1]) <= radius
+    return dataclasses.replace(map_spec, occupancy=ndimage.binary_dilation(map_spec.occupancy, disk))
+
+
 @dataclass
 class GlobalPath:
     """A smoothed, collision-checked path from start to goal.
@@ -339,11 +350,16 @@ def plan_path(
     if snap_distance is None:
         snap_distance = map_spec.robot_radius + map_spec.resolution
     if clearance > 0:
-        radius = math.ceil(clearance / map_spec.resolution)
-        disk = np.hypot(*np.mgrid[-radius : radius + 1, -radius : radius + 1]) <= radius
-        cautious = dataclasses.replace(map_spec, occupancy=ndimage.binary_dilation(map_spec.occupancy, disk))
         try:
-            return plan_path(cautious, start, goal, waypoint_spacing, tension, snap_distance + clearance, clearance=0.0)
+            return plan_path(
+                inflate(map_spec, clearance),
+                start,
+                goal,
+                waypoint_spacing,
+                tension,
+                snap_distance + clearance,
+                clearance=0.0,
+            )
         except UnreachableGoalError:
             pass
     start_xy = np.asarray(start, dtype=float)

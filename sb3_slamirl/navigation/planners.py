@@ -14,9 +14,12 @@ from typing import Protocol
 
 import numpy as np
 
+from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower
 from sb3_slamirl.navigation.path import GlobalPath, plan_path
+
+_BUMPED = OBSERVATION_NAMES.index("bumped")
 
 
 class QModel(Protocol):
@@ -29,6 +32,10 @@ class QModel(Protocol):
 
 class ActionDiscretizer(Protocol):
     """What the SLAM-safe planner needs of the Table 1 discretiser."""
+
+    def state(self, observation: np.ndarray) -> int:
+        """The tabular state (Q row) of an env observation."""
+        ...
 
     def action(self, env_action: int) -> int:
         """The tabular action (Q column) of an env action."""
@@ -85,6 +92,8 @@ class RegularPlanner:
         self.heading_weight = heading_weight
         self.follower: WaypointFollower | None = None
         self.n_replans = 0
+        self.bumps: list[tuple[float, float, float, float]] = []
+        self._last: tuple[np.ndarray, int] | None = None
 
     @property
     def path(self) -> GlobalPath:
@@ -101,28 +110,36 @@ class RegularPlanner:
         """
         path = plan_path(self.map_spec, (float(pose[0]), float(pose[1])), self.goal, self.waypoint_spacing)
         self.follower = WaypointFollower(
-            path, self.actions, self.step_length, self.map_spec, heading_weight=self.heading_weight
+            path, self.actions, self.step_length, self.map_spec, heading_weight=self.heading_weight, bumps=self.bumps
         )
         return path
 
+    def observe(self, observation: np.ndarray, pose: np.ndarray) -> None:
+        """Take in the outcome of the last action: a bump the floor plan did not predict is remembered.
+
+        The env's ``bumped`` flag says the last motion met a wall; the pose estimate put the robot
+        elsewhere, so that motion is blocked near here whatever the floor plan says.
+
+        :param observation: the env's observation after the last action.
+        :param pose: believed ``(x, y, yaw_rad)`` now.
+        """
+        vector = observation["vector"] if isinstance(observation, dict) else observation
+        if self._last is not None and self.follower is not None and float(np.asarray(vector)[_BUMPED]) > 0.5:
+            self.follower.note_bump(pose, *self._last)
+
     def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
-        """The action to take now.
+        """The action to take now: the best-aligned with the path.
 
-        :param observation: the env's current observation (unused without a safety check).
+        :param observation: the env's current observation (its ``bumped`` flag is used).
         :param pose: believed ``(x, y, yaw_rad)``.
         """
-        action = self.path_action(pose)
-        return Decision(action=action, preferred=action, safe=True, reason="follow path")
-
-    def path_action(self, pose: np.ndarray) -> int:
-        """The best path-following action, ignoring safety.
-
-        :param pose: believed ``(x, y, yaw_rad)``.
-        """
+        self.observe(observation, pose)
         if self.follower is None:
             self.plan(pose)
         assert self.follower is not None
-        return self.follower.best(pose)
+        action = self.follower.best(pose)
+        self._last = (np.asarray(pose, dtype=float).copy(), action)
+        return Decision(action=action, preferred=action, safe=True, reason="follow path")
 
 
 class SlamSafePlanner(RegularPlanner):
@@ -133,7 +150,8 @@ class SlamSafePlanner(RegularPlanner):
     :param actions: direction and turn of each env action.
     :param step_length: the env's step length, metres.
     :param model: a model with ``q_values(observation)`` (TabularQ of the expert or of IRL).
-    :param discretizer: maps env actions to the model's Q columns (``env.unwrapped.tabular_discretizer``).
+    :param discretizer: maps env observations to the model's Q rows and env actions to its columns
+        (``env.unwrapped.tabular_discretizer``).
     :param threshold: Q below this is unsafe; choose it with :func:`choose_threshold`.
     :param replan_distance: after a detour, replan when the robot believes it is farther than this from the path.
     :param name: planner label, e.g. ``"rl"`` or ``"irl"``.
@@ -162,6 +180,7 @@ class SlamSafePlanner(RegularPlanner):
         self.threshold = float(threshold)
         self.replan_distance = replan_distance
         self.name = name
+        self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
         self._detoured = False
 
@@ -170,7 +189,9 @@ class SlamSafePlanner(RegularPlanner):
 
         :param observation: the env's current observation.
         """
-        return np.asarray(self.model.q_values(observation), dtype=float).ravel()[self._columns]
+        # The tabular state, not the raw observation: a model loaded without an env only knows its table.
+        row = self.model.q_values(self.discretizer.state(observation))
+        return np.asarray(row, dtype=float).ravel()[self._columns]
 
     def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
         """The path-following action if it is safe, else the best-aligned safe action.
@@ -178,6 +199,7 @@ class SlamSafePlanner(RegularPlanner):
         :param observation: the env's current observation (its Table 1 state indexes Q).
         :param pose: believed ``(x, y, yaw_rad)``.
         """
+        self.observe(observation, pose)
         replanned = False
         if self.follower is None:
             self.plan(pose)
@@ -191,6 +213,7 @@ class SlamSafePlanner(RegularPlanner):
         q = self.action_q(observation)
         preferred = int(ranked[0])
         if q[preferred] >= self.threshold:
+            self._last = (np.asarray(pose, dtype=float).copy(), preferred)
             return Decision(preferred, preferred, True, "follow path", float(q[preferred]), replanned)
         safe = ranked[q[ranked] >= self.threshold]
         self._detoured = True
@@ -204,4 +227,5 @@ class SlamSafePlanner(RegularPlanner):
         else:
             action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
             reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
+        self._last = (np.asarray(pose, dtype=float).copy(), action)
         return Decision(action, preferred, False, reason, float(q[action]), replanned)

@@ -1,0 +1,340 @@
+"""``slamirl navigate``: one goal-navigation run with the regular or a SLAM-safe planner.
+
+The robot starts at the map's named start, plans a global path on the floor plan and follows it
+on its own pose estimate (odometry by default, the tracker's estimate when asked). The
+``rl`` and ``irl`` planners gate every action by the expert's or the IRL agent's Q. Ground truth
+only referees the run:
+
+- ``goal reached``: the true position came within ``goal_radius`` of the goal (success);
+- ``SLAM lost``: the tracker reported LOST first;
+- ``believed at goal``: the robot's estimate reached the goal but the truth is farther (drift);
+- ``stuck``: the estimated distance to the goal did not shrink for ``patience`` steps;
+- ``step cap``: ``max_steps`` ran out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import sb3_slamirl
+from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
+from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.threshold import ThresholdChoice, choose_threshold
+
+PLANNERS = ("regular", "rl", "irl")
+POSE_SOURCES = ("odometry", "tracker")
+DEFAULT_MODELS = {"rl": Path("logs/expert/model.zip"), "irl": Path("logs/irl/model.zip")}
+"""Where ``slamirl expert`` and ``slamirl irl`` write the models the SLAM-safe planners load."""
+MAKERS = {"rl": "slamirl expert", "irl": "slamirl irl"}
+DEFAULT_DATASET = Path("logs/data/default/dataset")
+"""Where ``slamirl collect`` writes the training transitions the threshold is chosen on."""
+
+
+@dataclass
+class NavigationResult:
+    """The outcome of one navigation run.
+
+    :param map_name: the map.
+    :param planner: ``regular``, ``rl`` or ``irl``.
+    :param seed: the env's reset seed.
+    :param success: whether the robot truly reached the goal before SLAM was lost.
+    :param reason: why the run ended (see the module docstring).
+    :param steps: MDP steps taken.
+    :param goal: goal position ``(x, y)``.
+    :param final_distance_m: true distance to the goal at the end.
+    :param path_length_m: length of the first global path.
+    :param n_unsafe: steps where the planner refused the path-following action.
+    :param n_replans: global paths planned after the first.
+    :param threshold: the Q threshold used (None for the regular planner).
+    :param pose_source: ``odometry`` or ``tracker``.
+    :param wall_time_s: wall-clock seconds of the run, reset included.
+    :param trajectory_gt: true ``(x, y)`` after reset and after every step (for measuring and plots).
+    :param trajectory_belief: the planner's ``(x, y)`` estimate at the same times.
+    """
+
+    map_name: str
+    planner: str
+    seed: int
+    success: bool
+    reason: str
+    steps: int
+    goal: tuple[float, float]
+    final_distance_m: float
+    path_length_m: float
+    n_unsafe: int
+    n_replans: int
+    threshold: float | None
+    pose_source: str
+    wall_time_s: float
+    trajectory_gt: list[tuple[float, float]] = field(default_factory=list)
+    trajectory_belief: list[tuple[float, float]] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a JSON-ready dict."""
+        return asdict(self)
+
+
+def load_model(planner: str, path: str | Path | None = None) -> Any:
+    """Load the TabularQ of a SLAM-safe planner.
+
+    :param planner: ``rl`` (the expert) or ``irl``.
+    :param path: the model file; None uses :data:`DEFAULT_MODELS`.
+    :raises FileNotFoundError: naming the command that writes the model.
+    """
+    from sb3_slamirl.policies import TabularQ
+
+    path = Path(path) if path is not None else DEFAULT_MODELS[planner]
+    if not path.is_file() and not path.with_suffix(".zip").is_file():
+        raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{MAKERS[planner]}` to write it")
+    return TabularQ.load(path)
+
+
+def threshold_from_transitions(model: Any, dataset: Any, discretizer: Any) -> ThresholdChoice:
+    """Choose the safety threshold on the transitions ``model`` was trained on.
+
+    :param model: a model with ``q_values`` over tabular states.
+    :param dataset: a :class:`sb3_slamirl.data.dataset.TransitionDataset` (``observations``,
+        ``actions``, ``terminations``).
+    :param discretizer: the Table 1 discretiser.
+    """
+    states = np.array([discretizer.state(obs) for obs in dataset.observations], dtype=np.int64)
+    columns = np.array([discretizer.action(int(a)) for a in dataset.actions], dtype=np.int64)
+    q = np.asarray(model.q_values(states), dtype=float)[np.arange(len(states)), columns]
+    return choose_threshold(q, np.asarray(dataset.terminations, dtype=bool))
+
+
+def load_threshold(model: Any, discretizer: Any, dataset_path: str | Path | None = None) -> ThresholdChoice:
+    """Read the training transitions and choose the threshold on them.
+
+    :param model: the planner's model.
+    :param discretizer: the Table 1 discretiser.
+    :param dataset_path: the dataset folder; None uses :data:`DEFAULT_DATASET`.
+    :raises FileNotFoundError: naming the command that writes the dataset.
+    """
+    from sb3_slamirl.data.dataset import load_transitions
+
+    path = Path(dataset_path) if dataset_path is not None else DEFAULT_DATASET
+    if not path.exists():
+        raise FileNotFoundError(
+            f"training transitions {path} are missing (the threshold is chosen on them); run `slamirl collect`, "
+            "or pass --threshold"
+        )
+    return threshold_from_transitions(model, load_transitions(path), discretizer)
+
+
+def navigate(
+    map_name: str,
+    planner: str = "regular",
+    seed: int = 0,
+    model: Any = None,
+    threshold: float | None = None,
+    dataset_path: str | Path | None = None,
+    goal: str = "G",
+    start: str = "S",
+    goal_radius: float = 0.5,
+    max_steps: int | None = None,
+    patience: int = 20,
+    pose_source: str = "odometry",
+    actuation_noise: float = 0.05,
+    record: str | Path | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> NavigationResult:
+    """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
+
+    :param map_name: ``map1`` to ``map4`` (or another map the env knows).
+    :param planner: ``regular``, ``rl`` or ``irl``.
+    :param seed: the env's reset seed (actuation noise).
+    :param model: the SLAM-safe planner's model or a path to it; None loads :data:`DEFAULT_MODELS`.
+    :param threshold: the Q threshold; None chooses it on the training transitions.
+    :param dataset_path: the training transitions for the threshold; None uses :data:`DEFAULT_DATASET`.
+    :param goal: a named goal of the map.
+    :param start: a named start of the map.
+    :param goal_radius: success radius, metres.
+    :param max_steps: step cap; None gives three times the path length in steps, plus 20.
+    :param patience: steps without getting 0.25 m closer (by the estimate) before the run counts as stuck.
+    :param pose_source: ``odometry`` or ``tracker`` (the tracker's estimate aligned to odometry).
+    :param actuation_noise: the env's actuation noise σ.
+    :param record: write a rerun recording here (and a top-down PNG beside it).
+    :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``).
+    :raises ValueError: an unknown planner, pose source, map, start or goal.
+    :raises UnreachableGoalError: no collision-free path to the goal.
+    :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
+    """
+    from sb3_slamirl.envs.maps import MAP_NAMES, make_map
+
+    if planner not in PLANNERS:
+        raise ValueError(f"unknown planner {planner!r}; valid choices: {list(PLANNERS)}")
+    if pose_source not in POSE_SOURCES:
+        raise ValueError(f"unknown pose source {pose_source!r}; valid choices: {list(POSE_SOURCES)}")
+    if map_name not in MAP_NAMES:
+        raise ValueError(f"unknown map {map_name!r}; valid choices: {list(MAP_NAMES)}")
+    spec = make_map(map_name)
+    if goal not in spec.goals:
+        raise ValueError(f"unknown goal {goal!r} on {map_name}; valid choices: {list(spec.goals)}")
+    if start not in spec.starts:
+        raise ValueError(f"unknown start {start!r} on {map_name}; valid choices: {list(spec.starts)}")
+    goal_xy = spec.goals[goal]
+    start_pose = np.array(spec.starts[start], dtype=float)
+
+    t0 = time.perf_counter()
+    recorder = None
+    if record is not None:
+        from sb3_slamirl.recording import Recorder
+
+        recorder = Recorder(record, recording_name=f"navigate {map_name} {planner} seed {seed}")
+    kwargs = {"actuation_noise": actuation_noise, **(env_kwargs or {})}
+    env = gym.make(sb3_slamirl.ENV_ID, map_name=map_name, start=start, recorder=recorder, **kwargs)
+    try:
+        unwrapped = env.unwrapped
+        actions = ActionTable.from_env(unwrapped)
+        step_length = float(unwrapped.step_length)
+        choice: float | None = None
+        if planner == "regular":
+            nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length)
+        else:
+            if model is None or isinstance(model, (str, Path)):
+                model = load_model(planner, model)
+            discretizer = unwrapped.tabular_discretizer
+            choice = threshold if threshold is not None else load_threshold(model, discretizer, dataset_path).threshold
+            nav = SlamSafePlanner(spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner)
+        # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
+        path = nav.plan(start_pose)
+        if max_steps is None:
+            max_steps = math.ceil(3.0 * path.length / step_length) + 20
+        unwrapped.max_steps = max_steps + 1  # our cap decides; the env must not truncate first
+
+        obs, info = env.reset(seed=seed)
+        if recorder is not None:
+            recorder.log_path(path.points)
+        tracker_pose = TrackerPose()
+        belief = odometry_pose(obs, start_pose)
+        truth = np.asarray(info["pose_gt"], dtype=float)
+        traj_gt, traj_belief = [tuple(truth[:2])], [tuple(belief[:2])]
+        best, since_best, n_unsafe, steps, reason = math.inf, 0, 0, 0, "step cap"
+        n_replans_logged = 0
+        while steps < max_steps:
+            decision = nav.act(obs, belief)
+            if recorder is not None:
+                if nav.n_replans > n_replans_logged:
+                    recorder.log_path(nav.path.points)
+                    n_replans_logged = nav.n_replans
+                recorder.log_decision(steps + 1, belief[:2], decision.safe, decision.reason)
+            n_unsafe += int(not decision.safe)
+            obs, _, terminated, _, info = env.step(decision.action)
+            steps += 1
+            belief = odometry_pose(obs, start_pose)
+            if pose_source == "tracker":
+                belief = tracker_pose.update(info["T_wc_est"], belief)
+            truth = np.asarray(info["pose_gt"], dtype=float)
+            traj_gt.append(tuple(truth[:2]))
+            traj_belief.append(tuple(belief[:2]))
+            if terminated:
+                reason = "SLAM lost"
+                break
+            if math.dist(truth[:2], goal_xy) <= goal_radius:
+                reason = "goal reached"
+                break
+            believed = math.dist(belief[:2], goal_xy)
+            if believed <= goal_radius:
+                reason = "believed at goal"
+                break
+            if believed < best - 0.25:
+                best, since_best = believed, 0
+            else:
+                since_best += 1
+                if since_best >= patience:
+                    reason = "stuck"
+                    break
+    finally:
+        env.close()
+        if recorder is not None:
+            recorder.close()
+            recorder.save_topdown(Path(record).with_suffix(".png"), title=f"{map_name} {planner} seed {seed}")
+    return NavigationResult(
+        map_name=map_name,
+        planner=planner,
+        seed=seed,
+        success=reason == "goal reached",
+        reason=reason,
+        steps=steps,
+        goal=(float(goal_xy[0]), float(goal_xy[1])),
+        final_distance_m=float(math.dist(truth[:2], goal_xy)),
+        path_length_m=float(path.length),
+        n_unsafe=n_unsafe,
+        n_replans=nav.n_replans,
+        threshold=choice,
+        pose_source=pose_source,
+        wall_time_s=time.perf_counter() - t0,
+        trajectory_gt=[(float(x), float(y)) for x, y in traj_gt],
+        trajectory_belief=[(float(x), float(y)) for x, y in traj_belief],
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``slamirl navigate``.
+
+    :param parser: the subcommand's parser.
+    """
+    parser.add_argument("--map", default="map1", help="map1 to map4")
+    parser.add_argument("--planner", default="regular", help=f"one of {', '.join(PLANNERS)}")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed of the env (actuation noise)")
+    parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
+    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --dataset")
+    parser.add_argument("--dataset", default=None, help=f"training transitions (default: {DEFAULT_DATASET})")
+    parser.add_argument("--goal", default="G", help="named goal of the map")
+    parser.add_argument("--goal-radius", type=float, default=0.5, help="success radius, metres")
+    parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
+    parser.add_argument("--pose", default="odometry", choices=POSE_SOURCES, help="what the robot drives on")
+    parser.add_argument("--actuation-noise", type=float, default=0.05, help="the env's actuation noise σ")
+    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
+    parser.add_argument("--record", default=None, help="write a rerun recording (.rrd) and a top-down PNG")
+    parser.add_argument("--json", default=None, help="also write the result as JSON here")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl navigate``; exit status 0 for a completed run (success or not), 2 on bad input.
+
+    :param args: parsed arguments.
+    """
+    from sb3_slamirl.io import write_json
+    from sb3_slamirl.navigation.path import UnreachableGoalError
+
+    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
+    try:
+        result = navigate(
+            args.map,
+            args.planner,
+            args.seed,
+            model=args.model,
+            threshold=args.threshold,
+            dataset_path=args.dataset,
+            goal=args.goal,
+            goal_radius=args.goal_radius,
+            max_steps=args.max_steps,
+            pose_source=args.pose,
+            actuation_noise=args.actuation_noise,
+            record=args.record,
+            env_kwargs=env_kwargs,
+        )
+    except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
+        print(f"slamirl navigate: error: {err}")
+        return 2
+    threshold = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
+    print(
+        f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
+        f"({result.reason}) after {result.steps} steps, {result.final_distance_m:.2f} m from the goal; "
+        f"{result.n_unsafe} unsafe actions refused, {result.n_replans} replans{threshold}, "
+        f"{result.wall_time_s:.1f} s"
+    )
+    if args.json:
+        write_json(args.json, result.to_dict())
+    return 0
