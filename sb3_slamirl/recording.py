@@ -69,11 +69,6 @@ class Sim3:
     scale: float
 
     @classmethod
-    def identity(cls) -> Sim3:
-        """The identity transform."""
-        return cls(np.eye(3), np.zeros(3), 1.0)
-
-    @classmethod
     def fit(cls, source: np.ndarray, target: np.ndarray) -> Sim3 | None:
         """Least-squares Sim(3) taking ``source`` points onto ``target`` (evo's Umeyama with scale).
 
@@ -355,7 +350,8 @@ class Recorder:
 
         if state != episode.last_state:
             level = rr.TextLogLevel.WARN if state == TrackingState.LOST.name else rr.TextLogLevel.INFO
-            self._rec.log("/events", rr.TextLog(f"step {step}: tracker {episode.last_state} -> {state}", level=level))
+            change = state if episode.last_state is None else f"{episode.last_state} -> {state}"
+            self._rec.log("/events", rr.TextLog(f"step {step}: tracker {change}", level=level))
             if state == TrackingState.LOST.name:
                 x, y, _ = info["pose_gt"]
                 episode.lost_xy.append((float(x), float(y)))
@@ -416,13 +412,23 @@ class Recorder:
         :param title: plot title; the map name when None.
         :return: the written path.
         """
-        import matplotlib
+        from matplotlib.figure import Figure
+        from matplotlib.patches import Rectangle
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(6, 6.6), dpi=120)
+        # A bare Figure (no pyplot) leaves the caller's matplotlib backend and figure list alone.
         spec = self.map_spec
+        aspect = 1.0 if spec is None else (spec.bounds[3] - spec.bounds[2]) / (spec.bounds[1] - spec.bounds[0])
+        fig = Figure(figsize=(6.0, 6.0 * min(max(aspect, 0.4), 1.6) + 1.0), dpi=120, layout="constrained")
+        ax = fig.subplots()
+        labelled: set[str] = set()
+
+        def once(label: str) -> str | None:
+            """The legend label the first time, None after (one legend entry per kind)."""
+            if label in labelled:
+                return None
+            labelled.add(label)
+            return label
+
         if spec is not None:
             xmin, xmax, ymin, ymax = spec.bounds
             ax.imshow(
@@ -437,44 +443,39 @@ class Recorder:
             floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
             for (x0, x1, y0, y1), texture in floor:
                 if not _low_texture(texture):
-                    ax.add_patch(plt.Rectangle((x0, y0), x1 - x0, y1 - y0, color="wheat", alpha=0.5, lw=0, zorder=0))
+                    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="wheat", alpha=0.5, lw=0, zorder=0))
             for wall in spec.walls:
                 ax.plot(*zip(wall.start, wall.end), color="silver" if _low_texture(wall.texture) else "black", lw=2.5)
             for name, (x, y, yaw) in spec.starts.items():
                 ax.annotate("", (x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), (x, y), arrowprops={"arrowstyle": "->"})
                 ax.plot(x, y, "k^", ms=8)
-                ax.text(x, y, f" {name}", fontsize=8)
+                ax.annotate(name, (x, y), xytext=(6, -12), textcoords="offset points", fontsize=8)
             for name, (x, y) in spec.goals.items():
                 ax.plot(x, y, "*", color="gold", mec="black", ms=14)
-                ax.text(x, y, f" {name}", fontsize=8)
+                ax.annotate(name, (x, y), xytext=(8, 6), textcoords="offset points", fontsize=8)
             ax.set_xlim(xmin, xmax)
             ax.set_ylim(ymin, ymax)
         if self.path_xy is not None:
             ax.plot(self.path_xy[:, 0], self.path_xy[:, 1], "--", color="purple", lw=1.2, label="global path")
-        for i, episode in enumerate(self.episodes):
+        for episode in self.episodes:
             if episode.alignment is not None and len(episode.map_points):
                 pts = episode.alignment.apply(episode.map_points)
                 ax.scatter(pts[:, 0], pts[:, 1], s=2, c=episode.map_colors / 255.0, alpha=0.6, linewidths=0)
+            if not episode.gt:
+                continue
             gt = np.asarray(episode.gt, dtype=float).reshape(-1, 3)
             est = episode.aligned_est()
-            first = i == 0
-            ax.plot(
-                gt[:, 0], gt[:, 1], color=np.array(_GT_COLOR) / 255, lw=1.8, label="ground truth" if first else None
-            )
-            ax.plot(
-                est[:, 0],
-                est[:, 1],
-                color=np.array(_EST_COLOR) / 255,
-                lw=1.2,
-                label="estimate (Sim(3)-aligned)" if first else None,
-            )
+            ax.plot(gt[:, 0], gt[:, 1], color=np.array(_GT_COLOR) / 255, lw=1.8, label=once("ground truth"))
+            label = once("estimate (Sim(3)-aligned)")
+            ax.plot(est[:, 0], est[:, 1], color=np.array(_EST_COLOR) / 255, lw=1.2, label=label)
             for x, y in episode.lost_xy:
-                ax.plot(x, y, "kx", ms=10, mew=2, label="tracking lost" if first else None)
-                first = False
+                ax.plot(x, y, "kx", ms=10, mew=2, label=once("tracking lost"))
         for ok in (True, False):
             pts = np.array([(x, y) for _, x, y, safe, _ in self.decisions if safe == ok]).reshape(-1, 2)
             if len(pts):
                 color = np.array(_SAFE_COLOR if ok else _UNSAFE_COLOR) / 255
+                label = "safe decision" if ok else "unsafe decision"
+                # Below the trajectories (zorder 2), so a run of safe decisions does not hide the path taken.
                 ax.scatter(
                     pts[:, 0],
                     pts[:, 1],
@@ -482,19 +483,17 @@ class Recorder:
                     marker="o" if ok else "X",
                     color=color,
                     zorder=1.5,
-                    label="safe decision" if ok else "unsafe decision",
+                    label=label,
                 )
         ax.set_aspect("equal")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")
         ax.set_title(title if title is not None else (spec.name if spec is not None else "run"))
         if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=7, frameon=False)
-        fig.tight_layout()
+            fig.legend(loc="outside lower center", ncol=3, fontsize=7, frameon=False)
         png_path = Path(png_path)
         with atomic_path(png_path) as tmp:
             fig.savefig(tmp, format="png", bbox_inches="tight")
-        plt.close(fig)
         return png_path
 
     # --- internals -------------------------------------------------------------------------------
