@@ -25,7 +25,7 @@ import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from evo.core.geometry import GeometryException, umeyama_alignment
+from evo.core.geometry import GeometryException, arc_len, umeyama_alignment
 
 from sb3_slamirl.io import atomic_path
 from sb3_slamirl.slam.types import TrackingResult, TrackingState
@@ -76,7 +76,7 @@ class Sim3:
         :param target: (N, 3) corresponding points, e.g. ground-truth positions.
         :return: the transform, or None with fewer than 3 points or a degenerate (collinear) set.
         """
-        if len(source) < 3:
+        if len(source) < 3 or _collinear(target):
             return None
         if len(source) > _MAX_ALIGN_POINTS:
             keep = np.linspace(0, len(source) - 1, _MAX_ALIGN_POINTS).round().astype(int)
@@ -88,6 +88,28 @@ class Sim3:
         if not np.isfinite(scale) or scale <= 0:
             return None
         return cls(rotation, translation, float(scale))
+
+    @classmethod
+    def from_first_pose(
+        cls, T_source: np.ndarray, T_target: np.ndarray, source: np.ndarray, target: np.ndarray
+    ) -> Sim3 | None:
+        """Sim(3) for a (nearly) straight trajectory, where Umeyama cannot fix the roll about the line.
+
+        Rotation and anchor come from one pose pair, as evo's ``align_origin`` does
+        (``T_target · T_source⁻¹``); the scale is the ratio of the path lengths (evo's ``arc_len``).
+
+        :param T_source: 4×4 estimated pose of the first frame with an estimate.
+        :param T_target: 4×4 ground-truth pose of the same frame.
+        :param source: (N, 3) estimated positions from that frame on.
+        :param target: (N, 3) corresponding ground-truth positions.
+        :return: the transform, or None while the estimate has not moved.
+        """
+        length = arc_len(source)
+        if len(source) < 2 or not length > 1e-9:
+            return None
+        scale = arc_len(target) / length
+        rotation = T_target[:3, :3] @ T_source[:3, :3].T
+        return cls(rotation, T_target[:3, 3] - scale * rotation @ T_source[:3, 3], float(scale))
 
     def apply(self, points: np.ndarray) -> np.ndarray:
         """Transform (N, 3) points.
@@ -103,6 +125,8 @@ class _Episode:
 
     gt: list[np.ndarray] = field(default_factory=list)
     est: list[np.ndarray] = field(default_factory=list)
+    # The first frame's (T_wc_gt, T_wc_est) pair with an estimate, for straight trajectories.
+    first_pair: tuple[np.ndarray, np.ndarray] | None = None
     map_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     map_colors: np.ndarray = field(default_factory=lambda: np.zeros((0, 3), dtype=np.uint8))
     alignment: Sim3 | None = None
@@ -111,6 +135,15 @@ class _Episode:
     # Offsets that keep the timelines increasing when the env restarts its counters after a reset.
     frame_offset: int | None = None
     step_offset: int | None = None
+
+    def fit_alignment(self) -> Sim3 | None:
+        """Umeyama over the known pose pairs; the first-pose alignment while the path is a line."""
+        gt, est = np.asarray(self.gt).reshape(-1, 3), np.asarray(self.est).reshape(-1, 3)
+        known = np.all(np.isfinite(est), axis=1)
+        fitted = Sim3.fit(est[known], gt[known])
+        if fitted is None and self.first_pair is not None:
+            fitted = Sim3.from_first_pose(self.first_pair[1], self.first_pair[0], est[known], gt[known])
+        return fitted
 
     def aligned_est(self) -> np.ndarray:
         """(N, 3) estimated positions in the world frame, NaN where unknown or not yet alignable."""
@@ -289,8 +322,11 @@ class Recorder:
         T_wc_est = np.asarray(T_wc_est, dtype=float)
         if np.all(np.isfinite(T_wc_gt)):
             self._rec.log("/world/camera", rr.Transform3D(translation=T_wc_gt[:3, 3], mat3x3=T_wc_gt[:3, :3]))
+        known = bool(np.all(np.isfinite(T_wc_est)) and np.all(np.isfinite(T_wc_gt)))
+        if known and episode.first_pair is None:
+            episode.first_pair = (T_wc_gt.copy(), T_wc_est.copy())
         episode.gt.append(T_wc_gt[:3, 3].copy())
-        episode.est.append(T_wc_est[:3, 3].copy() if np.all(np.isfinite(T_wc_est)) else np.full(3, np.nan))
+        episode.est.append(T_wc_est[:3, 3].copy() if known else np.full(3, np.nan))
 
         if frame % self.image_every == 0:
             self._log_image(image, tracking_result)
@@ -303,9 +339,7 @@ class Recorder:
         # do both every map_every frames and on keyframes, and until a first alignment exists.
         due = self._last_map_frame is None or frame - self._last_map_frame >= self.map_every
         if due or tracking_result.is_keyframe:
-            est = np.asarray(episode.est)
-            known = np.all(np.isfinite(est), axis=1) & np.all(np.isfinite(gt), axis=1)
-            episode.alignment = Sim3.fit(est[known], gt[known]) or episode.alignment
+            episode.alignment = episode.fit_alignment() or episode.alignment
             if episode.alignment is not None:
                 self._rec.log(
                     "/world/map",
@@ -642,6 +676,12 @@ class Recorder:
         if len(result.inliers) == len(keypoints):
             classes[np.asarray(result.inliers, dtype=bool)] = _INLIER
         self._rec.log("/world/camera/image/keypoints", rr.Points2D(keypoints, class_ids=classes, radii=[1.5]))
+
+
+def _collinear(points: np.ndarray, tolerance_m: float = 0.05) -> bool:
+    """Whether (N, 3) points lie within ``tolerance_m`` (RMS) of a line: Umeyama's roll about it is then noise."""
+    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) / np.sqrt(len(points))
+    return len(spread) < 2 or spread[1] < tolerance_m
 
 
 def _low_texture(texture: str | None) -> bool:
