@@ -12,7 +12,9 @@ long-lived agent), and the table reports how many there were.
 
 from __future__ import annotations
 
+import argparse
 import os
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +22,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-from sb3_slamirl.io import atomic_path
+from sb3_slamirl.io import atomic_path, write_json
 
 AGENTS = ("random", "expert", "irl")
 DEFAULT_MAPS = ("map1", "map2", "map3", "map4")
@@ -127,3 +129,158 @@ def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, titl
         fig.savefig(tmp, format="png")
     plt.close(fig)
     return path
+
+
+def load_agent(name: str, path: str | Path | None, probe_env: Any | None, seed: int) -> Any:
+    """The agent called ``name``: a seeded random policy, or a TabularQ loaded from ``path``.
+
+    :param name: ``random``, ``expert`` or ``irl``.
+    :param path: the model file of a learnt agent; None uses the default of ``slamirl navigate``.
+    :param probe_env: an env whose spaces the random policy samples (unused by the learnt agents).
+    :param seed: seed of the random policy.
+    :raises FileNotFoundError: naming the command that writes a missing model.
+    """
+    from sb3_slamirl.irl import RandomPolicy
+    from sb3_slamirl.navigation.run import load_model
+
+    if name == "random":
+        return RandomPolicy(probe_env.observation_space, probe_env.action_space, seed=seed)
+    return load_model("rl" if name == "expert" else "irl", path)
+
+
+def rollouts(
+    agent_name: str,
+    model: Any,
+    config: dict[str, Any],
+    maps: list[str],
+    n_episodes: int,
+    seed: int,
+    recorder: Any = None,
+) -> Survival:
+    """Steps to SLAM failure of ``model`` over ``n_episodes`` episodes cycling through ``maps``.
+
+    Episode ``e`` runs on ``maps[e % len(maps)]`` with reset seed ``seed + e``, so every agent meets
+    the same episodes.
+
+    :param agent_name: label of the agent.
+    :param model: anything with SB3's ``predict``.
+    :param config: env settings (``width``, ``height``, ``max_steps``, ``frames_per_step``,
+        ``actuation_noise``), e.g. the collection's ``config.json``.
+    :param maps: maps to cycle through.
+    :param n_episodes: episodes in all.
+    :param seed: seed of episode 0.
+    :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to.
+    """
+    from sb3_slamirl.envs import ActiveSlamEnv
+    from sb3_slamirl.irl import feature_expectations
+
+    by_episode: dict[int, tuple[int, bool, str]] = {}
+    for m, map_name in enumerate(maps):
+        episodes = [e for e in range(n_episodes) if e % len(maps) == m]
+        if not episodes:
+            continue
+        env = ActiveSlamEnv(
+            map_name=map_name,
+            width=config.get("width", 320),
+            height=config.get("height", 240),
+            max_steps=config.get("max_steps", 200),
+            frames_per_step=config.get("frames_per_step", 4),
+            actuation_noise=config.get("actuation_noise", 0.0),
+            render_mode=None,
+            recorder=recorder,
+        )
+        try:
+            for e in episodes:
+                # Only the lengths matter here, so any discount does; 0.9 is the learners' default.
+                mu = feature_expectations(env, model, n_episodes=1, gamma=0.9, seed=seed + e)
+                by_episode[e] = (int(mu.lengths[0]), bool(mu.terminated[0]), map_name)
+        finally:
+            env.close()
+    order = sorted(by_episode)
+    return Survival(
+        agent=agent_name,
+        lengths=np.array([by_episode[e][0] for e in order]),
+        terminated=np.array([by_episode[e][1] for e in order]),
+        maps=[by_episode[e][2] for e in order],
+        seeds=[seed + e for e in order],
+    )
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``slamirl evaluate``.
+
+    :param parser: the subcommand's parser.
+    """
+    parser.add_argument("--agents", nargs="+", default=list(AGENTS), choices=AGENTS, help="agents to compare")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per agent")
+    parser.add_argument("--maps", nargs="+", default=None, help="maps cycled through (default: the collection's)")
+    parser.add_argument("--seed", type=int, default=1000, help="reset seed of episode 0 (default: unseen by collect)")
+    parser.add_argument("--expert", type=Path, default=None, help="expert model (default: slamirl expert's)")
+    parser.add_argument("--irl", type=Path, default=None, help="IRL agent model (default: slamirl irl's)")
+    parser.add_argument("--data", type=Path, default=None, help="collection folder whose config.json sets the env")
+    parser.add_argument("--max-steps", type=int, default=None, help="step cap per episode (default: the collection's)")
+    parser.add_argument("--out", type=Path, default=Path("logs/evaluate"), help="output folder")
+    parser.add_argument("--record", type=Path, default=None, help="write a rerun recording (.rrd) of every episode")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl evaluate``: rollouts, ``survival.json``, ``survival.md`` and ``fig3_steps_to_failure.png``.
+
+    :param args: parsed arguments.
+    """
+    from sb3_slamirl.envs import ActiveSlamEnv
+    from sb3_slamirl.expert import DEFAULT_DATA
+    from sb3_slamirl.io import read_json
+
+    if args.episodes < 1:
+        print(f"slamirl evaluate: error: --episodes must be at least 1, got {args.episodes}")
+        return 2
+    data_dir = args.data if args.data is not None else DEFAULT_DATA
+    config_path = data_dir / "config.json"
+    config = read_json(config_path, "collection config") if config_path.is_file() else {}
+    if args.max_steps is not None:
+        config = {**config, "max_steps": args.max_steps}
+    maps = args.maps or config.get("maps") or list(DEFAULT_MAPS)
+    models: dict[str, Any] = {}
+    try:
+        # The learnt agents first: a missing model fails before any env is built.
+        for name in sorted(args.agents, key=lambda n: n == "random"):
+            models[name] = load_agent(name, getattr(args, name, None), None, args.seed) if name != "random" else None
+    except FileNotFoundError as err:
+        print(f"slamirl evaluate: error: {err}")
+        return 2
+    if "random" in models:
+        probe = ActiveSlamEnv(map_name=maps[0], width=64, height=48, render_mode=None)
+        models["random"] = load_agent("random", None, probe, args.seed)
+        probe.close()
+    models = {name: models[name] for name in args.agents}
+    recorder = None
+    if args.record is not None:
+        from sb3_slamirl.recording import Recorder
+
+        recorder = Recorder(args.record, recording_name=f"evaluate {' '.join(args.agents)}")
+    start = time.perf_counter()
+    results = []
+    try:
+        for name, model in models.items():
+            t0 = time.perf_counter()
+            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder))
+            s = results[-1]
+            print(
+                f"{name}: median {np.median(s.lengths):.1f}, mean {s.lengths.mean():.1f} steps to SLAM failure over "
+                f"{len(s.lengths)} episodes ({int((~s.terminated).sum())} hit the step cap), "
+                f"{time.perf_counter() - t0:.0f} s",
+                flush=True,
+            )
+    finally:
+        if recorder is not None:
+            recorder.close()
+    summaries = [r.summary(seed=args.seed) for r in results]
+    write_json(args.out / "survival.json", {"config": config, "maps": maps, "agents": summaries})
+    table = markdown_table(summaries)
+    with atomic_path(args.out / "survival.md") as tmp:
+        tmp.write_text(table)
+    png = plot_survival(summaries, args.out / "fig3_steps_to_failure.png")
+    print(table, end="")
+    print(f"-> {args.out / 'survival.json'}, {args.out / 'survival.md'}, {png} ({time.perf_counter() - start:.0f} s)")
+    return 0

@@ -32,3 +32,20 @@ def test_table_and_plot(tmp_path) -> None:
     assert table.count("\n") == 5 and "| irl | 3 | 20.0 |" in table
     png = plot_survival(rows, tmp_path / "fig3.png")
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_evaluate_command_end_to_end(tmp_path) -> None:
+    from sb3_slamirl.cli import main
+    from sb3_slamirl.io import read_json, write_json
+
+    data = tmp_path / "data"
+    write_json(data / "config.json", {"width": 128, "height": 96, "max_steps": 3, "maps": ["map1"]})
+    out = tmp_path / "eval"
+    args = ["evaluate", "--agents", "random", "--episodes", "2", "--data", str(data), "--out", str(out)]
+    assert main(args) == 0
+    summary = read_json(out / "survival.json")["agents"][0]
+    assert summary["agent"] == "random" and summary["n"] == 2 and summary["seeds"] == [1000, 1001]
+    assert all(1 <= n <= 3 for n in summary["lengths"])
+    assert (out / "fig3_steps_to_failure.png").is_file() and "| random | 2 |" in (out / "survival.md").read_text()
+    # A missing learnt agent names the command that makes it.
+    assert main([*args[:2], "expert", "--expert", str(tmp_path / "none.zip"), *args[3:]]) == 2

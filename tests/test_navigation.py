@@ -22,6 +22,7 @@ from sb3_slamirl.navigation.path import (
     quintic_hermite,
 )
 from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.run import navigate
 from sb3_slamirl.navigation.threshold import choose_threshold
 
 TURNS = np.linspace(-27, 27, 37)
@@ -153,3 +154,31 @@ def test_threshold_separates_synthetic_failures() -> None:
     assert exact.threshold == pytest.approx(-0.2) and exact.youden_j == 1.0
     with pytest.raises(ValueError, match="both failing and surviving"):
         choose_threshold(np.ones(3), np.zeros(3, bool))
+
+
+def test_navigate_bad_input_is_a_clear_error(tmp_path, monkeypatch) -> None:
+    with pytest.raises(ValueError, match="unknown planner 'astar'"):
+        navigate("map1", "astar")
+    with pytest.raises(ValueError, match="unknown map 'map9'"):
+        navigate("map9", "regular")
+    with pytest.raises(ValueError, match="unknown goal 'G7'"):
+        navigate("map1", "regular", goal="G7")
+    monkeypatch.chdir(tmp_path)  # no logs/ here: the models are missing
+    with pytest.raises(FileNotFoundError, match="slamirl expert"):
+        navigate("map1", "rl")
+    with pytest.raises(FileNotFoundError, match="slamirl irl"):
+        navigate("map1", "irl")
+
+
+def test_short_real_navigation_runs(tmp_path, table_one_model: TabularQ) -> None:
+    tiny = {"width": 128, "height": 96}
+    regular = navigate("map1", "regular", seed=0, max_steps=2, env_kwargs=tiny)
+    assert regular.reason in {"goal reached", "SLAM lost", "believed at goal", "stuck", "step cap"}
+    assert 1 <= regular.steps <= 2 and len(regular.trajectory_gt) == regular.steps + 1
+    assert regular.success == (regular.reason == "goal reached") and regular.threshold is None
+    # A model under which no forward motion is safe: the SLAM-safe planner must refuse the path's first action.
+    table_one_model.q_table[:] = 1.0
+    table_one_model.q_table[:, :20] = -1.0
+    table_one_model.save(tmp_path / "strict.zip")
+    safe = navigate("map1", "rl", seed=0, model=tmp_path / "strict.zip", threshold=0.0, max_steps=1, env_kwargs=tiny)
+    assert safe.steps == 1 and safe.n_unsafe == 1 and safe.threshold == 0.0

@@ -31,11 +31,14 @@ from sb3_slamirl.navigation.threshold import ThresholdChoice, choose_threshold
 
 PLANNERS = ("regular", "rl", "irl")
 POSE_SOURCES = ("odometry", "tracker")
-DEFAULT_MODELS = {"rl": Path("logs/expert/model.zip"), "irl": Path("logs/irl/model.zip")}
-"""Where ``slamirl expert`` and ``slamirl irl`` write the models the SLAM-safe planners load."""
-MAKERS = {"rl": "slamirl expert", "irl": "slamirl irl"}
-DEFAULT_DATASET = Path("logs/data/default/dataset")
-"""Where ``slamirl collect`` writes the training transitions the threshold is chosen on."""
+DEFAULT_EXPERT_MODEL = Path("logs/expert/expert.zip")
+"""Where ``slamirl expert`` writes the expert, the ``rl`` planner's model."""
+DEFAULT_IRL_SUMMARY = Path("logs/irl/summary.json")
+"""Where ``slamirl irl`` names its best iteration's model (``best_model``), the ``irl`` planner's model."""
+DEFAULT_DATA = Path("logs/data/random")
+"""``slamirl collect``'s folder: the training transitions the threshold is chosen on, and the env settings."""
+ENV_SETTINGS = ("width", "height", "frames_per_step")
+"""Env settings taken from the collection's ``config.json``, so that Q meets the ΔFOV statistics it was learnt on."""
 
 
 @dataclass
@@ -82,18 +85,39 @@ class NavigationResult:
         return asdict(self)
 
 
+def default_model_path(planner: str) -> Path:
+    """The model ``slamirl expert`` (``rl``) or ``slamirl irl`` (``irl``, its best iteration) wrote.
+
+    :param planner: ``rl`` or ``irl``.
+    :raises FileNotFoundError: naming the command that writes the missing artefact.
+    """
+    from sb3_slamirl.io import read_json
+
+    if planner == "rl":
+        if not DEFAULT_EXPERT_MODEL.is_file():
+            raise FileNotFoundError(f"the expert model {DEFAULT_EXPERT_MODEL} is missing; run `slamirl expert`")
+        return DEFAULT_EXPERT_MODEL
+    if not DEFAULT_IRL_SUMMARY.is_file():
+        raise FileNotFoundError(f"the IRL summary {DEFAULT_IRL_SUMMARY} is missing; run `slamirl irl`")
+    best = read_json(DEFAULT_IRL_SUMMARY, "IRL summary").get("best_model")
+    if not best or not Path(best).is_file():
+        raise FileNotFoundError(f"{DEFAULT_IRL_SUMMARY} names no existing best model ({best!r}); run `slamirl irl`")
+    return Path(best)
+
+
 def load_model(planner: str, path: str | Path | None = None) -> Any:
     """Load the TabularQ of a SLAM-safe planner.
 
     :param planner: ``rl`` (the expert) or ``irl``.
-    :param path: the model file; None uses :data:`DEFAULT_MODELS`.
+    :param path: the model file; None uses :func:`default_model_path`.
     :raises FileNotFoundError: naming the command that writes the model.
     """
     from sb3_slamirl.policies import TabularQ
 
-    path = Path(path) if path is not None else DEFAULT_MODELS[planner]
+    path = Path(path) if path is not None else default_model_path(planner)
     if not path.is_file() and not path.with_suffix(".zip").is_file():
-        raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{MAKERS[planner]}` to write it")
+        maker = "slamirl expert" if planner == "rl" else "slamirl irl"
+        raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{maker}` to write it")
     return TabularQ.load(path)
 
 
@@ -111,23 +135,38 @@ def threshold_from_transitions(model: Any, dataset: Any, discretizer: Any) -> Th
     return choose_threshold(q, np.asarray(dataset.terminations, dtype=bool))
 
 
-def load_threshold(model: Any, discretizer: Any, dataset_path: str | Path | None = None) -> ThresholdChoice:
+def load_threshold(model: Any, discretizer: Any, data_dir: str | Path | None = None) -> ThresholdChoice:
     """Read the training transitions and choose the threshold on them.
 
     :param model: the planner's model.
     :param discretizer: the Table 1 discretiser.
-    :param dataset_path: the dataset folder; None uses :data:`DEFAULT_DATASET`.
+    :param data_dir: ``slamirl collect``'s folder (or its dataset); None uses :data:`DEFAULT_DATA`.
     :raises FileNotFoundError: naming the command that writes the dataset.
     """
     from sb3_slamirl.data.dataset import load_transitions
+    from sb3_slamirl.expert import resolve_dataset
 
-    path = Path(dataset_path) if dataset_path is not None else DEFAULT_DATASET
+    path = resolve_dataset(data_dir if data_dir is not None else DEFAULT_DATA)
     if not path.exists():
         raise FileNotFoundError(
             f"training transitions {path} are missing (the threshold is chosen on them); run `slamirl collect`, "
-            "or pass --threshold"
+            "or pass a threshold"
         )
     return threshold_from_transitions(model, load_transitions(path), discretizer)
+
+
+def collection_env_settings(data_dir: str | Path | None = None) -> dict[str, Any]:
+    """The :data:`ENV_SETTINGS` of the collection the models were learnt from ({} when it has none).
+
+    :param data_dir: ``slamirl collect``'s folder; None uses :data:`DEFAULT_DATA`.
+    """
+    from sb3_slamirl.io import read_json
+
+    path = Path(data_dir if data_dir is not None else DEFAULT_DATA)
+    config = path.parent / "config.json" if path.name == "dataset" else path / "config.json"
+    if not config.is_file():
+        return {}
+    return {k: v for k, v in read_json(config, "collection config").items() if k in ENV_SETTINGS}
 
 
 def navigate(
@@ -136,7 +175,7 @@ def navigate(
     seed: int = 0,
     model: Any = None,
     threshold: float | None = None,
-    dataset_path: str | Path | None = None,
+    data_dir: str | Path | None = None,
     goal: str = "G",
     start: str = "S",
     goal_radius: float = 0.5,
@@ -152,9 +191,10 @@ def navigate(
     :param map_name: ``map1`` to ``map4`` (or another map the env knows).
     :param planner: ``regular``, ``rl`` or ``irl``.
     :param seed: the env's reset seed (actuation noise).
-    :param model: the SLAM-safe planner's model or a path to it; None loads :data:`DEFAULT_MODELS`.
+    :param model: the SLAM-safe planner's model or a path to it; None loads :func:`default_model_path`.
     :param threshold: the Q threshold; None chooses it on the training transitions.
-    :param dataset_path: the training transitions for the threshold; None uses :data:`DEFAULT_DATASET`.
+    :param data_dir: ``slamirl collect``'s folder: the transitions the threshold is chosen on and the
+        env settings (image size, frames per step) the models were learnt with; None uses :data:`DEFAULT_DATA`.
     :param goal: a named goal of the map.
     :param start: a named start of the map.
     :param goal_radius: success radius, metres.
@@ -163,7 +203,8 @@ def navigate(
     :param pose_source: ``odometry`` or ``tracker`` (the tracker's estimate aligned to odometry).
     :param actuation_noise: the env's actuation noise σ.
     :param record: write a rerun recording here (and a top-down PNG beside it).
-    :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``).
+    :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``); they
+        override the collection's settings.
     :raises ValueError: an unknown planner, pose source, map, start or goal.
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
@@ -184,13 +225,16 @@ def navigate(
     goal_xy = spec.goals[goal]
     start_pose = np.array(spec.starts[start], dtype=float)
 
+    if planner != "regular" and (model is None or isinstance(model, (str, Path))):
+        model = load_model(planner, model)  # before the env: a missing model fails fast
+
     t0 = time.perf_counter()
     recorder = None
     if record is not None:
         from sb3_slamirl.recording import Recorder
 
         recorder = Recorder(record, recording_name=f"navigate {map_name} {planner} seed {seed}")
-    kwargs = {"actuation_noise": actuation_noise, **(env_kwargs or {})}
+    kwargs = {**collection_env_settings(data_dir), "actuation_noise": actuation_noise, **(env_kwargs or {})}
     env = gym.make(sb3_slamirl.ENV_ID, map_name=map_name, start=start, recorder=recorder, **kwargs)
     try:
         unwrapped = env.unwrapped
@@ -200,10 +244,8 @@ def navigate(
         if planner == "regular":
             nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length)
         else:
-            if model is None or isinstance(model, (str, Path)):
-                model = load_model(planner, model)
             discretizer = unwrapped.tabular_discretizer
-            choice = threshold if threshold is not None else load_threshold(model, discretizer, dataset_path).threshold
+            choice = threshold if threshold is not None else load_threshold(model, discretizer, data_dir).threshold
             nav = SlamSafePlanner(spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner)
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
         path = nav.plan(start_pose)
@@ -287,8 +329,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--planner", default="regular", help=f"one of {', '.join(PLANNERS)}")
     parser.add_argument("--seed", type=int, default=0, help="reset seed of the env (actuation noise)")
     parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
-    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --dataset")
-    parser.add_argument("--dataset", default=None, help=f"training transitions (default: {DEFAULT_DATASET})")
+    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --data")
+    parser.add_argument("--data", default=None, help=f"slamirl collect's folder (default: {DEFAULT_DATA})")
     parser.add_argument("--goal", default="G", help="named goal of the map")
     parser.add_argument("--goal-radius", type=float, default=0.5, help="success radius, metres")
     parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
@@ -316,7 +358,7 @@ def run(args: argparse.Namespace) -> int:
             args.seed,
             model=args.model,
             threshold=args.threshold,
-            dataset_path=args.dataset,
+            data_dir=args.data,
             goal=args.goal,
             goal_radius=args.goal_radius,
             max_steps=args.max_steps,
