@@ -111,7 +111,8 @@ def test_epipolar_matching_finds_true_correspondences() -> None:
 
 def test_map_point_ids_survive_culling() -> None:
     points = MapPoints()
-    ids = points.add(np.zeros((5, 3)), np.zeros((5, 32), np.uint8), np.zeros((5, 3), np.uint8), np.ones((5, 3)), 0)
+    zeros = np.zeros((5, 3))
+    ids = points.add(zeros, np.zeros((5, 32), np.uint8), zeros.astype(np.uint8), zeros, 0, np.zeros((5, 4, 4)))
     points.keep(np.array([True, False, True, False, True]))
     np.testing.assert_array_equal(points.index_of(ids), [0, -1, 1, -1, 2])
 

@@ -220,3 +220,33 @@ def refine_pose(
     if not np.all(np.isfinite(T)):
         return T_cw, inl
     return T, reprojection_inliers(K, T, obj, img, max_reproj_px)
+
+
+def dlt_normal_equations(K: np.ndarray, T_cw: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Each observation's contribution ``AᵀA`` to a point's multi-view linear (DLT) triangulation.
+
+    Summing these over the views that see a point and taking the eigenvector of the smallest eigenvalue gives
+    its least-squares position over all views, at constant memory per point.
+
+    :param K: 3×3 camera matrix.
+    :param T_cw: 4×4 pose of the view.
+    :param uv: (N, 2) pixels of the points in this view.
+    :return: (N, 4, 4) symmetric matrices.
+    """
+    x = np.c_[uv, np.ones(len(uv))] @ np.linalg.inv(K).T
+    P = T_cw[:3]
+    rows = np.stack([x[:, 0:1] * P[2] - P[0], x[:, 1:2] * P[2] - P[1]], axis=1)  # (N, 2, 4)
+    return np.einsum("nki,nkj->nij", rows, rows)
+
+
+def solve_normal_equations(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Points from accumulated DLT normal equations (see :func:`dlt_normal_equations`).
+
+    :param M: (N, 4, 4) summed ``AᵀA``.
+    :return: (N, 3) points and an (N,) bool mask of finite, non-degenerate solutions.
+    """
+    _, vecs = np.linalg.eigh(M)
+    X = vecs[:, :, 0]
+    ok = np.abs(X[:, 3]) > 1e-12
+    pts = X[:, :3] / np.where(ok, X[:, 3], 1.0)[:, None]
+    return pts, ok & np.all(np.isfinite(pts), axis=1)

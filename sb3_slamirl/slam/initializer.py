@@ -34,11 +34,52 @@ class TwoViewResult:
     model: str
 
 
+_CHI2_1DOF = 3.841  # 95 % quantiles of χ² with 1 and 2 degrees of freedom
+_CHI2_2DOF = 5.991
+
+
 def _motion(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = R
     T[:3, 3] = np.asarray(t, dtype=np.float64).reshape(3)
     return T
+
+
+def epipolar_score(F: np.ndarray, uv1: np.ndarray, uv2: np.ndarray, sigma: float) -> float:
+    """ORB-SLAM's support score of a fundamental matrix: symmetric epipolar errors, χ² gated and summed.
+
+    :param F: 3×3 fundamental matrix with ``x2ᵀ F x1 = 0``.
+    :param uv1: (N, 2) pixels in view 1.
+    :param uv2: (N, 2) pixels in view 2.
+    :param sigma: pixel noise, pixels.
+    :return: the score (higher is better).
+    """
+    x1 = np.c_[uv1, np.ones(len(uv1))]
+    x2 = np.c_[uv2, np.ones(len(uv2))]
+    score = 0.0
+    for lines, pts in ((x1 @ F.T, x2), (x2 @ F, x1)):
+        d2 = np.sum(lines * pts, axis=1) ** 2 / np.maximum(lines[:, 0] ** 2 + lines[:, 1] ** 2, 1e-12)
+        chi = d2 / sigma**2
+        score += float(np.sum(np.where(chi < _CHI2_1DOF, _CHI2_2DOF - chi, 0.0)))
+    return score
+
+
+def homography_score(H: np.ndarray, uv1: np.ndarray, uv2: np.ndarray, sigma: float) -> float:
+    """ORB-SLAM's support score of a homography: symmetric transfer errors, χ² gated and summed.
+
+    :param H: 3×3 homography mapping view 1 to view 2.
+    :param uv1: (N, 2) pixels in view 1.
+    :param uv2: (N, 2) pixels in view 2.
+    :param sigma: pixel noise, pixels.
+    :return: the score (higher is better).
+    """
+    score = 0.0
+    for M, a, b in ((H, uv1, uv2), (np.linalg.inv(H), uv2, uv1)):
+        q = np.c_[a, np.ones(len(a))] @ M.T
+        q = q[:, :2] / np.where(np.abs(q[:, 2:]) > 1e-12, q[:, 2:], 1e-12)
+        chi = np.sum((q - b) ** 2, axis=1) / sigma**2
+        score += float(np.sum(np.where(chi < _CHI2_2DOF, _CHI2_2DOF - chi, 0.0)))
+    return score
 
 
 def initialize_two_view(
@@ -68,45 +109,58 @@ def initialize_two_view(
         return None
     p1 = np.ascontiguousarray(uv1, dtype=np.float64)
     p2 = np.ascontiguousarray(uv2, dtype=np.float64)
-    candidates: list[tuple[str, np.ndarray, np.ndarray]] = []  # (model, T_cw, RANSAC inlier mask)
+    sigma = max_reproj_px / 2
+    essential: list[tuple[np.ndarray, np.ndarray]] = []  # (T_cw, RANSAC inliers)
+    score_e = 0.0
     cv2.setRNGSeed(seed)
     try:  # OpenCV 5 raises on zero-motion pairs; that is a rejected pair, not an error
-        E, mask_e = cv2.findEssentialMat(p1, p2, K, method=cv2.RANSAC, prob=0.999, threshold=max_reproj_px / 2)
+        E, mask_e = cv2.findEssentialMat(p1, p2, K, method=cv2.RANSAC, prob=0.999, threshold=sigma)
         if E is not None and mask_e is not None and E.shape[0] >= 3:
             inl = mask_e.ravel() > 0
+            Kinv = np.linalg.inv(K)
             for k in range(E.shape[0] // 3):
-                _, R, t, _ = cv2.recoverPose(E[3 * k : 3 * k + 3], p1[inl], p2[inl], K)
-                candidates.append(("essential", _motion(R, t), inl))
+                Ek = E[3 * k : 3 * k + 3]
+                score = epipolar_score(Kinv.T @ Ek @ Kinv, p1, p2, sigma)
+                if score > score_e:
+                    _, R, t, _ = cv2.recoverPose(Ek, p1[inl], p2[inl], K)
+                    essential, score_e = [(_motion(R, t), inl)], score
     except cv2.error:
         pass
-    homography: list[tuple[str, np.ndarray, np.ndarray]] = []
+    homography: list[tuple[np.ndarray, np.ndarray]] = []
+    score_h = 0.0
     cv2.setRNGSeed(seed)
     try:
         H, mask_h = cv2.findHomography(p1, p2, cv2.RANSAC, max_reproj_px)
-        if H is not None and mask_h is not None:
+        if H is not None and mask_h is not None and abs(np.linalg.det(H)) > 1e-12:
             inl = mask_h.ravel() > 0
+            score_h = homography_score(H, p1, p2, sigma)
             _, Rs, ts, _ = cv2.decomposeHomographyMat(H, K)
-            homography = [("homography", _motion(R, t), inl) for R, t in zip(Rs, ts)]
+            homography = [(_motion(R, t), inl) for R, t in zip(Rs, ts)]
     except cv2.error:
         pass
+    # ORB-SLAM's model choice: the homography only when it explains the matches about as well (planar or
+    # low-parallax scenes); otherwise its spurious decompositions can out-triangulate the true motion
+    if score_e + score_h <= 0:
+        return None
+    use_h = score_h / (score_h + score_e) > 0.45
+    model = "homography" if use_h else "essential"
     scored = []
-    for model, T, inl in [*candidates, *homography]:
+    for T, inl in homography if use_h else essential:
         if np.linalg.norm(T[:3, 3]) < 1e-9:
             continue
         T = T.copy()
         T[:3, 3] /= np.linalg.norm(T[:3, 3])
         pts, ok = triangulate(K, np.eye(4), T, p1, p2, max_reproj_px, min_parallax_deg)
         ok &= inl
-        scored.append((int(ok.sum()), model, T, pts, ok))
+        scored.append((int(ok.sum()), T, pts, ok))
     if not scored:
         return None
     scored.sort(key=lambda s: s[0], reverse=True)
-    n_good, model, T, pts, ok = scored[0]
+    n_good, T, pts, ok = scored[0]
     if n_good < min_points:
         return None
     # a homography decomposes into several motions; refuse when another explains almost as many points
-    rivals = [s[0] for s in scored[1:] if s[1] == "homography" and model == "homography"]
-    if rivals and rivals[0] > 0.75 * n_good and not any(s[1] == "essential" and s[0] > 0.9 * n_good for s in scored):
+    if len(scored) > 1 and scored[1][0] > 0.75 * n_good:
         return None
     c2 = invert_pose(T)[:3, 3]
     parallax = np.degrees(np.arccos(np.clip(parallax_cos(pts[ok], np.zeros(3), c2), -1.0, 1.0)))

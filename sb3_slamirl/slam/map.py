@@ -39,13 +39,20 @@ class MapPoints:
         self.n_visible = np.zeros(0, dtype=np.int64)  # frames in which the point was predicted in view
         self.n_found = np.zeros(0, dtype=np.int64)  # frames in which it was a pose inlier
         self.first_keyframe = np.zeros(0, dtype=np.int64)
+        self.normal_eq = np.zeros((0, 4, 4))  # summed DLT AᵀA of the keyframe observations
         self._next_id = 0
 
     def __len__(self) -> int:
         return len(self.ids)
 
     def add(
-        self, xyz: np.ndarray, desc: np.ndarray, colors: np.ndarray, normals: np.ndarray, keyframe: int
+        self,
+        xyz: np.ndarray,
+        desc: np.ndarray,
+        colors: np.ndarray,
+        normals: np.ndarray,
+        keyframe: int,
+        normal_eq: np.ndarray,
     ) -> np.ndarray:
         """Append points and return their new ids.
 
@@ -54,6 +61,7 @@ class MapPoints:
         :param colors: (P, 3) uint8 colours.
         :param normals: (P, 3) unit viewing directions.
         :param keyframe: index of the keyframe that created them.
+        :param normal_eq: (P, 4, 4) DLT normal equations of their observations so far.
         :return: (P,) int64 ids.
         """
         p = len(xyz)
@@ -67,6 +75,7 @@ class MapPoints:
         self.n_visible = np.concatenate([self.n_visible, np.ones(p, dtype=np.int64)])
         self.n_found = np.concatenate([self.n_found, np.ones(p, dtype=np.int64)])
         self.first_keyframe = np.concatenate([self.first_keyframe, np.full(p, keyframe, dtype=np.int64)])
+        self.normal_eq = np.concatenate([self.normal_eq, normal_eq])
         return new_ids
 
     def keep(self, mask: np.ndarray) -> None:
@@ -74,7 +83,7 @@ class MapPoints:
 
         :param mask: (N,) bool, True for points to keep.
         """
-        for name in ("ids", "xyz", "desc", "colors", "normals", "n_visible", "n_found", "first_keyframe"):
+        for name in ("ids", "xyz", "desc", "colors", "normals", "n_visible", "n_found", "first_keyframe", "normal_eq"):
             setattr(self, name, getattr(self, name)[mask])
 
     def index_of(self, ids: np.ndarray) -> np.ndarray:

@@ -15,11 +15,14 @@ import numpy as np
 
 from sb3_slamirl.slam.bundle_adjustment import local_bundle_adjustment
 from sb3_slamirl.slam.geometry import (
+    dlt_normal_equations,
     invert_pose,
     pose_from_rvec,
     project,
     refine_pose,
+    reprojection_inliers,
     rvec_from_pose,
+    solve_normal_equations,
     solve_pnp,
     triangulate,
 )
@@ -59,6 +62,9 @@ class TrackerConfig:
         direction (ORB-SLAM: 60°).
     :param kf_tracked_ratio: insert a keyframe when inliers fall under this fraction of the last keyframe's
         (ORB-SLAM: 0.9).
+    :param kf_urgent_ratio: insert a keyframe regardless of baseline under this fraction.
+    :param kf_min_baseline: smallest distance from the last keyframe, × median depth of the tracked points, for a
+        keyframe under ``kf_tracked_ratio`` (PTAM uses a minimum distance scaled by scene depth).
     :param kf_max_interval: insert a keyframe at least every this many frames.
     :param kf_min_inliers: no keyframe from a frame with fewer inliers (ORB-SLAM: 15).
     :param kf_neighbours: previous keyframes a new keyframe triangulates against.
@@ -86,7 +92,7 @@ class TrackerConfig:
     init_window: float = 0.15
     track_window: float = 0.05
     wide_window: float = 0.2
-    refine_window: float = 0.02
+    refine_window: float = 0.01
     max_descriptor_distance: int = 64
     match_ratio: float = 0.9
     pnp_reproj_px: float = 2.5
@@ -96,6 +102,8 @@ class TrackerConfig:
     min_pose_inliers: int = 12
     max_view_angle_deg: float = 60.0
     kf_tracked_ratio: float = 0.9
+    kf_urgent_ratio: float = 0.5
+    kf_min_baseline: float = 0.05
     kf_max_interval: int = 20
     kf_min_inliers: int = 20
     kf_neighbours: int = 2
@@ -302,7 +310,8 @@ class MonocularTracker:
         kf0 = self._add_keyframe(np.eye(4), ref["uv"], ref["desc"], ref["colors"])
         kf1 = self._add_keyframe(init.T_cw, uv, desc, colors)
         normals = self._normals(init.points_w, [kf0.T_cw, kf1.T_cw])
-        ids = self.points.add(init.points_w, desc[ki], colors[ki], normals, kf1.index)
+        M = dlt_normal_equations(self.K, kf0.T_cw, ref["uv"][qi]) + dlt_normal_equations(self.K, kf1.T_cw, uv[ki])
+        ids = self.points.add(init.points_w, desc[ki], colors[ki], normals, kf1.index, M)
         kf0.point_ids[qi] = ids
         kf1.point_ids[ki] = ids
         # the motion happened over several frames: spread it evenly for the constant-velocity model
@@ -398,14 +407,18 @@ class MonocularTracker:
         self._last_ids = ids
         self._frames_since_kf += 1
         is_kf = False
-        if state != TrackingState.LOST and T is not None and n_inl >= c.kf_min_inliers:
-            if n_inl < c.kf_tracked_ratio * self._kf_inliers or self._frames_since_kf >= c.kf_max_interval:
-                point_ids = np.full(len(uv), -1, dtype=np.int64)
-                point_ids[ki[inl]] = self.points.ids[pi[inl]]
-                self.points.desc[pi[inl]] = desc[ki[inl]]  # the latest view matches the next frames best
-                self._insert_keyframe(T, uv, desc, colors, point_ids, pi[inl])
-                self._kf_inliers = n_inl
-                is_kf = True
+        if (
+            state != TrackingState.LOST
+            and T is not None
+            and n_inl >= c.kf_min_inliers
+            and self._needs_keyframe(T, pi[inl])
+        ):
+            point_ids = np.full(len(uv), -1, dtype=np.int64)
+            point_ids[ki[inl]] = self.points.ids[pi[inl]]
+            self.points.desc[pi[inl]] = desc[ki[inl]]  # the latest view matches the next frames best
+            self._kf_inliers = n_inl + self._insert_keyframe(T, uv, desc, colors, point_ids, pi[inl])
+            self._frames_since_kf = 0
+            is_kf = True
         matched = np.zeros(len(uv), dtype=bool)
         matched[ki] = True
         inliers = np.zeros(len(uv), dtype=bool)
@@ -427,6 +440,24 @@ class MonocularTracker:
         )
 
     # ------------------------------------------------------------------ mapping
+
+    def _needs_keyframe(self, T_cw: np.ndarray, tracked: np.ndarray) -> bool:
+        """PTAM's baseline rule combined with ORB-SLAM's tracked-fraction rule.
+
+        A keyframe is due when the map the last keyframe saw is fading (inliers under ``kf_tracked_ratio`` of
+        what it observed) and the camera moved far enough for new points to have parallax (``kf_min_baseline``
+        × median scene depth); or at once when the map is nearly gone (``kf_urgent_ratio``); or every
+        ``kf_max_interval`` frames.
+        """
+        c = self.config
+        n = len(tracked)
+        if n < c.kf_urgent_ratio * self._kf_inliers or self._frames_since_kf >= c.kf_max_interval:
+            return True
+        if n >= c.kf_tracked_ratio * self._kf_inliers:
+            return False
+        depth = np.median(project(self.K, T_cw, self.points.xyz[tracked])[1])
+        baseline = np.linalg.norm(invert_pose(T_cw)[:3, 3] - invert_pose(self.keyframes[-1].T_cw)[:3, 3])
+        return bool(baseline >= c.kf_min_baseline * depth)
 
     def _add_keyframe(self, T_cw: np.ndarray, uv: np.ndarray, desc: np.ndarray, colors: np.ndarray) -> Keyframe:
         kf = Keyframe(self._n_keyframes, T_cw.copy(), uv, desc, colors, np.full(len(uv), -1, dtype=np.int64))
@@ -451,11 +482,14 @@ class MonocularTracker:
         colors: np.ndarray,
         point_ids: np.ndarray,
         tracked: np.ndarray,
-    ) -> None:
+    ) -> int:
+        """Add a keyframe, refine the points it sees, triangulate new ones; return how many were created."""
         c = self.config
         neighbours = self.keyframes[-c.kf_neighbours :][::-1]
+        created = 0
         kf = self._add_keyframe(T_cw, uv, desc, colors)
         kf.point_ids = point_ids
+        self._refine_points(kf, tracked)
         for nb in neighbours:
             free_new = np.flatnonzero(kf.point_ids < 0)
             free_nb = np.flatnonzero(self.points.index_of(nb.point_ids) < 0)
@@ -475,13 +509,32 @@ class MonocularTracker:
             if not ok.any():
                 continue
             i1, i2, pts = i1[ok], i2[ok], pts[ok]
-            ids = self.points.add(pts, desc[i2], colors[i2], self._normals(pts, [nb.T_cw, kf.T_cw]), kf.index)
+            M = dlt_normal_equations(self.K, nb.T_cw, nb.uv[i1]) + dlt_normal_equations(self.K, kf.T_cw, uv[i2])
+            ids = self.points.add(pts, desc[i2], colors[i2], self._normals(pts, [nb.T_cw, kf.T_cw]), kf.index, M)
             nb.point_ids[i1] = ids
             kf.point_ids[i2] = ids
+            created += len(ids)
         self._cull(tracked)
         if c.local_ba:
             local_bundle_adjustment(self.K, self.keyframes, self.points, self._px320(c.pnp_reproj_px), c.ba_iterations)
             self._T_cw = self.keyframes[-1].T_cw.copy()
+        return created
+
+    def _refine_points(self, kf: Keyframe, tracked: np.ndarray) -> None:
+        """Re-triangulate the points a new keyframe observes from all their keyframe observations.
+
+        Two-view depths from short baselines are poor; the least-squares point over every keyframe that saw it
+        improves as the baseline grows, at the cost of one 4×4 eigen-decomposition per point.
+        """
+        p = self.points
+        obs = kf.point_ids >= 0
+        kp = np.flatnonzero(obs)
+        idx = p.index_of(kf.point_ids[kp])
+        kp, idx = kp[idx >= 0], idx[idx >= 0]
+        p.normal_eq[idx] += dlt_normal_equations(self.K, kf.T_cw, kf.uv[kp])
+        pts, ok = solve_normal_equations(p.normal_eq[idx])
+        ok &= reprojection_inliers(self.K, kf.T_cw, pts, kf.uv[kp], self._px320(self.config.tri_reproj_px))
+        p.xyz[idx[ok]] = pts[ok]
 
     def _triangulate_pair(
         self, kf1: Keyframe, kf2: Keyframe, i1: np.ndarray, i2: np.ndarray
