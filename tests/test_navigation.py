@@ -12,7 +12,7 @@ from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
 from sb3_slamirl.policies import TabularQ
 
-from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower, predict_poses
+from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import (
     UnreachableGoalError,
     astar,
@@ -182,3 +182,22 @@ def test_short_real_navigation_runs(tmp_path, table_one_model: TabularQ) -> None
     table_one_model.save(tmp_path / "strict.zip")
     safe = navigate("map1", "rl", seed=0, model=tmp_path / "strict.zip", threshold=0.0, max_steps=1, env_kwargs=tiny)
     assert safe.steps == 1 and safe.n_unsafe == 1 and safe.threshold == 0.0
+
+
+def test_tracker_pose_undoes_the_monocular_similarity() -> None:
+    # The tracker's frame: rotated, shifted and scaled by 0.3 against the floor plan, camera axes as the env's.
+    angle, scale, shift = 0.7, 0.3, np.array([2.0, -1.0, 0.5])
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    tracker = TrackerPose()
+    pose = odometry = None
+    for k in range(6):
+        odometry = np.array([1.0 + 0.8 * k, 2.0 + 0.3 * k * k, 0.2 * k])
+        T = np.eye(4)
+        yaw = odometry[2]
+        T[:3, 2] = R.T @ np.array([np.cos(yaw), np.sin(yaw), 0.0])
+        T[:3, 3] = R.T @ (np.array([odometry[0], odometry[1], 0.0]) - shift) * scale
+        pose = tracker.update(T, odometry)
+    np.testing.assert_allclose(pose, odometry, atol=1e-6)
+    # No tracker pose: the odometry stands.
+    np.testing.assert_allclose(tracker.update(np.full((4, 4), np.nan), odometry + 1.0), odometry + 1.0)

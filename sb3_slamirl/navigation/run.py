@@ -268,7 +268,7 @@ def navigate(
                 if nav.n_replans > n_replans_logged:
                     recorder.log_path(nav.path.points)
                     n_replans_logged = nav.n_replans
-                recorder.log_decision(steps + 1, belief[:2], decision.safe, decision.reason)
+                recorder.log_decision(steps + 1, belief[:2], decision.safe, decision.reason, decision.q_value)
             n_unsafe += int(not decision.safe)
             obs, _, terminated, _, info = env.step(decision.action)
             steps += 1
