@@ -7,6 +7,8 @@ only referees the run:
 
 - ``goal reached``: the true position came within ``goal_radius`` of the goal (success);
 - ``SLAM lost``: the tracker reported LOST first;
+- ``SLAM never initialised``: the env's reset could not initialise the tracker (no step taken;
+  the final distance is then measured from the start);
 - ``believed at goal``: the robot's estimate reached the goal but the truth is farther (drift);
 - ``stuck``: the estimated distance to the goal did not shrink for ``patience`` steps;
 - ``step cap``: ``max_steps`` ran out.
@@ -253,16 +255,22 @@ def navigate(
             max_steps = math.ceil(3.0 * path.length / step_length) + 20
         unwrapped.max_steps = max_steps + 1  # our cap decides; the env must not truncate first
 
-        obs, info = env.reset(seed=seed)
+        best, since_best, n_unsafe, steps, reason = math.inf, 0, 0, 0, "step cap"
+        try:
+            obs, info = env.reset(seed=seed)
+        except RuntimeError as err:
+            # The env raises this when the tracker cannot initialise: the run fails before its first step.
+            if "could not initialise" not in str(err):
+                raise
+            obs, info, reason = None, {"pose_gt": start_pose}, "SLAM never initialised"
         if recorder is not None:
             recorder.log_path(path.points)
         tracker_pose = TrackerPose()
-        belief = odometry_pose(obs, start_pose)
+        belief = start_pose if obs is None else odometry_pose(obs, start_pose)
         truth = np.asarray(info["pose_gt"], dtype=float)
         traj_gt, traj_belief = [tuple(truth[:2])], [tuple(belief[:2])]
-        best, since_best, n_unsafe, steps, reason = math.inf, 0, 0, 0, "step cap"
         n_replans_logged = 0
-        while steps < max_steps:
+        while obs is not None and steps < max_steps:
             decision = nav.act(obs, belief)
             if recorder is not None:
                 if nav.n_replans > n_replans_logged:
