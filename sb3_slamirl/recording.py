@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from datetime import timedelta
 from pathlib import Path
 from types import TracebackType
 from typing import TYPE_CHECKING, Any
@@ -239,7 +240,10 @@ class Recorder:
         self._closed = False
 
         # An explicit stream (not rr.init's global one) so several recorders can coexist in a process.
-        self._rec = rr.RecordingStream(application_id, send_properties=True)
+        # A run logs a few rows per frame, slower than rerun's default 0.2 s flush tick: without a longer
+        # tick every row becomes its own chunk, which bloats the file and slows loading it.
+        batching = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=5), flush_num_bytes=8 * 2**20)
+        self._rec = rr.RecordingStream(application_id, batcher_config=batching)
         self._rec.save(self.path, default_blueprint=blueprint if blueprint is not None else default_blueprint())
         if recording_name is not None:
             self._rec.send_recording_name(recording_name)
