@@ -12,6 +12,7 @@ import os
 import pathlib
 import sys
 import time
+import warnings
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -180,19 +181,32 @@ class TabularQ(BaseAlgorithm):
 
     def _states(self, observation: Any) -> tuple[np.ndarray, bool, bool]:
         """Table rows of ``observation``; also whether it was a batch and whether it was a raw env one."""
-        if self.discretizer is not None and self.env_observation_space is not None:
+        space = self.env_observation_space
+        if self.discretizer is not None and isinstance(space, spaces.Box):
             obs = np.asarray(observation)
-            raw_shape = self.env_observation_space.shape
-            if np.issubdtype(obs.dtype, np.floating) and obs.shape[-len(raw_shape) :] == raw_shape:
-                batch = obs.reshape(-1, *raw_shape)
-                for row in batch:
-                    if not self.env_observation_space.contains(row.astype(self.env_observation_space.dtype)):
-                        raise ValueError(
-                            f"observation {row} is outside the observation space {self.env_observation_space}"
-                        )
-                states = np.array([self.discretizer.state(row) for row in batch], dtype=np.int64)
-                return states, obs.ndim > len(raw_shape), True
+            if np.issubdtype(obs.dtype, np.floating) and obs.shape[-len(space.shape) :] == space.shape:
+                batch = obs.reshape(-1, *space.shape)
+                inside = np.all(
+                    (batch >= space.low) & (batch <= space.high) & ~np.isnan(batch), axis=tuple(range(1, batch.ndim))
+                )
+                if not inside.all():
+                    row = batch[np.argmin(inside)]
+                    raise ValueError(f"observation {row} is outside the observation space {space}")
+                return self._discretize(batch), obs.ndim > len(space.shape), True
         return self._discrete_states(observation), np.ndim(observation) > 0, False
+
+    def _discretize(self, batch: np.ndarray) -> np.ndarray:
+        """Discretiser states of a batch: its vectorised ``states`` if it has one, else row by row.
+
+        Logged data repeats rows (an observation is the next observation of the step before), so
+        the row-by-row path discretises each distinct row once.
+        """
+        vectorised = getattr(self.discretizer, "states", None)
+        if vectorised is not None:
+            return np.asarray(vectorised(batch), dtype=np.int64).reshape(-1)
+        unique, inverse = np.unique(batch.reshape(len(batch), -1), axis=0, return_inverse=True)
+        cells = np.array([self.discretizer.state(row.reshape(batch.shape[1:])) for row in unique], dtype=np.int64)  # type: ignore[union-attr]
+        return cells[inverse.reshape(-1)]
 
     def _discrete_states(self, observation: Any) -> np.ndarray:
         space = self.observation_space
@@ -212,12 +226,14 @@ class TabularQ(BaseAlgorithm):
     def _actions_to_cells(self, actions: Any, raw: bool) -> np.ndarray:
         acts = np.asarray(actions).reshape(-1)
         if raw:
-            if not np.issubdtype(acts.dtype, np.integer) or not all(
-                self.env_action_space.contains(int(a))
-                for a in acts  # type: ignore[union-attr]
-            ):
-                raise ValueError(f"actions outside the env's action space {self.env_action_space}")
-            return np.array([self.discretizer.action(int(a)) for a in acts], dtype=np.int64)  # type: ignore[union-attr]
+            env_space = self.env_action_space
+            assert isinstance(env_space, spaces.Discrete)
+            offset = acts - int(env_space.start) if np.issubdtype(acts.dtype, np.integer) else None
+            if offset is None or np.any(offset < 0) or np.any(offset >= env_space.n):
+                raise ValueError(f"actions outside the env's action space {env_space}")
+            unique, inverse = np.unique(acts, return_inverse=True)
+            cells = np.array([self.discretizer.action(int(a)) for a in unique], dtype=np.int64)  # type: ignore[union-attr]
+            return cells[inverse.reshape(-1)]
         space = self.action_space
         assert isinstance(space, spaces.Discrete)
         cells = acts.astype(np.int64) - int(space.start)
@@ -398,8 +414,11 @@ class TabularQ(BaseAlgorithm):
         if not 0.0 < learning_rate <= 1.0:
             raise ValueError(f"learning_rate must be in (0, 1], got {learning_rate}")
         fields = _transition_fields(dataset, need_features=rewards is None)
-        states, _, raw = self._states(fields["observations"])
-        next_states, _, _ = self._states(fields["next_observations"])
+        obs, next_obs = np.asarray(fields["observations"]), np.asarray(fields["next_observations"])
+        if obs.shape != next_obs.shape:
+            raise ValueError(f"observations {obs.shape} and next_observations {next_obs.shape} differ in shape")
+        both, _, raw = self._states(np.concatenate([obs, next_obs]))
+        states, next_states = both[: len(obs)], both[len(obs) :]
         actions = self._actions_to_cells(fields["actions"], raw)
         terminated = np.asarray(fields["terminations"], dtype=bool).reshape(-1)
         n = len(states)
@@ -481,6 +500,7 @@ class TabularQ(BaseAlgorithm):
 
     def _sgd_fill(self, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray) -> np.ndarray:
         """Set the entries that are not ``reliable`` by SGD regression; return the mask of those set."""
+        from sklearn.exceptions import ConvergenceWarning
         from sklearn.linear_model import SGDRegressor
 
         q = self.q_table
@@ -498,15 +518,18 @@ class TabularQ(BaseAlgorithm):
         seen = visits > 0
         mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]
         seed = None if self.seed is None else int(self.seed)
-        q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
-        if reliable.any():
-            # Start from the immediate-reward model and fit the well-visited Q values (section 4.1).
-            q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(
-                codes[reliable.reshape(-1)],
-                q.reshape(-1)[reliable.reshape(-1)],
-                coef_init=q_model.coef_,
-                intercept_init=q_model.intercept_,
-            )
+        with warnings.catch_warnings():
+            # A few dozen entries rarely let SGD meet tol; the fit is an interpolation, not exact.
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
+            if reliable.any():
+                # Start from the immediate-reward model and fit the well-visited Q values (section 4.1).
+                q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(
+                    codes[reliable.reshape(-1)],
+                    q.reshape(-1)[reliable.reshape(-1)],
+                    coef_init=q_model.coef_,
+                    intercept_init=q_model.intercept_,
+                )
         q.reshape(-1)[rare.reshape(-1)] = q_model.predict(codes[rare.reshape(-1)])
         return rare
 

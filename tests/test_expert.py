@@ -1,0 +1,72 @@
+"""End to end on the real env, tiny: collect (and resume), TabularQ on ActiveSlam, ``slamirl expert``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+
+import numpy as np
+import pytest
+from sb3_slamirl.policies import TabularQ
+
+from sb3_slamirl import expert
+from sb3_slamirl.data import load_transitions
+from sb3_slamirl.data.collect import CollectConfig, collect
+
+CONFIG = CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    out = tmp_path_factory.mktemp("collect")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        first = collect(out, 4, CONFIG, progress_bar=False)
+        chunk = sorted((out / "chunks").glob("*.npz"))[0]
+        stamp = chunk.stat().st_mtime_ns
+        second = collect(out, 12, CONFIG, progress_bar=False)
+    return out, first, second, chunk, stamp
+
+
+def test_collect_resumes_and_keeps_what_was_recorded(collection):
+    out, first, second, chunk, stamp = collection
+    assert first["transitions"] == 4 and second["transitions"] == 12
+    assert second["resumed_from_transitions"] == first["recorded_this_run"] and chunk.stat().st_mtime_ns == stamp
+    data = load_transitions(out / "dataset")
+    assert len(data) == 12 and data.features.shape == (12, 5) and set(data.maps) == {"map1"}
+    with pytest.raises(ValueError, match="other settings"):
+        collect(out, 12, CollectConfig(maps=("map2",), width=160, height=120), progress_bar=False)
+
+
+def test_tabular_q_on_active_slam_uses_table_one(collection):
+    out, *_ = collection
+    data = load_transitions(out / "dataset")
+    env = expert.make_env(CONFIG.to_dict(), "map1")
+    try:
+        model = TabularQ("TabularPolicy", env, seed=0)
+        assert model.q_table.shape == (20, 40)
+        report = model.learn_offline(data)
+        assert report.n_transitions == 12 and report.filled.any()
+        action, _ = model.predict(data.observations[0], deterministic=True)
+        assert env.action_space.contains(int(action))
+        assert model.discretizer.action(int(action)) == int(np.argmax(model.q_values(data.observations[0])))
+        assert model.q_values(data.observations[:3]).shape == (3, 40)
+        with pytest.raises(ValueError, match="outside the observation space"):
+            model.q_values(np.full(14, 5.0, dtype=np.float32))
+    finally:
+        env.close()
+
+
+def test_expert_command_writes_model_and_mu(collection, tmp_path):
+    out, *_ = collection
+    parser = argparse.ArgumentParser()
+    expert.add_arguments(parser)
+    args = parser.parse_args(["--data", str(out), "--out", str(tmp_path), "--episodes", "1", "--seed", "3"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert expert.run(args) == 0
+    mu = json.loads((tmp_path / "mu_expert.json").read_text())
+    assert len(mu["mu"]) == 5 and mu["seeds"] == [3] and mu["maps"] == ["map1"]
+    assert json.loads((tmp_path / "offline_report.json").read_text())["n_transitions"] == 12
+    np.testing.assert_array_equal(TabularQ.load(tmp_path / "expert.zip").q_table.shape, (20, 40))
