@@ -17,7 +17,13 @@ from sb3_slamirl.irl.expectations import (
     discounted_feature_sum,
     feature_expectations,
 )
-from sb3_slamirl.irl.learners import Learner, OfflineTabularLearner, OnlineLearner, collect_random_transitions
+from sb3_slamirl.irl.learners import (
+    Learner,
+    OfflineDQNLearner,
+    OfflineTabularLearner,
+    OnlineLearner,
+    collect_random_transitions,
+)
 from sb3_slamirl.irl.loop import SELECTION_CRITERIA, IRLConfig, IRLResult, IterationRecord, MaxMarginIRL
 from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights
 from sb3_slamirl.irl.solvers import (
@@ -43,6 +49,7 @@ __all__ = [
     "LinearRewardWrapper",
     "MarginStep",
     "MaxMarginIRL",
+    "OfflineDQNLearner",
     "OfflineTabularLearner",
     "OnlineLearner",
     "ProjectionStep",

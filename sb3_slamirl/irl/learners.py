@@ -4,6 +4,7 @@ Two learners cover the paper and its option:
 
 - :class:`OfflineTabularLearner`: ``TabularQ.learn_offline`` over logged transitions (the paper's
   section 4.1: fast, no env in the loop);
+- :class:`OfflineDQNLearner`: SB3's DQN trained offline on the same logged transitions;
 - :class:`OnlineLearner`: any SB3 algorithm (DQN, ``TabularQ.learn``) trained online on the env
   wrapped in :class:`~sb3_slamirl.irl.LinearRewardWrapper`.
 
@@ -118,6 +119,83 @@ class OfflineTabularLearner:
             raise ValueError(f"{w.size} weights for a dataset with {self.features.shape[1]} features")
         model = TabularQ("TabularPolicy", self.env, gamma=self.gamma, exploration_rate=self.exploration_rate, seed=seed)
         model.learn_offline(self.dataset, rewards=self.features @ w, **self.learn_kwargs)
+        return model
+
+
+class OfflineDQNLearner:
+    """SB3's DQN learnt offline from logged transitions with rewards ``features @ w`` (the DQN option).
+
+    The replay buffer is filled with every logged transition and the network takes
+    ``gradient_steps`` steps on it; the env is used for its spaces only, no step is taken.
+
+    :param env: the env the policy will act in.
+    :param dataset: logged transitions with ``observations``, ``next_observations``, ``actions``,
+        ``terminations``, ``truncations`` and ``features`` (e.g. ``sb3_slamirl.data.TransitionDataset``).
+    :param gamma: discount factor.
+    :param gradient_steps: offline gradient steps per IRL iteration.
+    :param exploration_rate: ε of the learnt policy's ``predict`` (0.05: 95 % exploitation).
+    :param dqn_kwargs: further keyword arguments of ``DQN`` (``learning_rate``, ``policy_kwargs``, ...).
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        dataset: Any,
+        gamma: float = 0.9,
+        gradient_steps: int = 10_000,
+        exploration_rate: float = 0.05,
+        dqn_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        self.env, self.dataset, self.gamma = env, dataset, gamma
+        self.gradient_steps, self.exploration_rate = gradient_steps, exploration_rate
+        self.dqn_kwargs = dict(dqn_kwargs or {})
+        self.fields = {
+            name: np.asarray(_field(dataset, name))
+            for name in ("observations", "next_observations", "actions", "terminations", "truncations", "features")
+        }
+
+    def learn(self, weights: np.ndarray, seed: int) -> TrainedPolicy:
+        """Fill a fresh DQN's replay buffer with the transitions rewarded by ``weights``, then train it.
+
+        :param weights: reward weights, one per feature.
+        :param seed: seed of the model.
+        """
+        from stable_baselines3 import DQN
+        from stable_baselines3.common.logger import configure
+        from stable_baselines3.common.utils import polyak_update
+
+        f = self.fields
+        n = len(f["actions"])
+        model = DQN(
+            "MlpPolicy",
+            self.env,
+            gamma=self.gamma,
+            buffer_size=n + 1,
+            learning_starts=0,
+            exploration_final_eps=self.exploration_rate,
+            seed=seed,
+            device="cpu",
+            **self.dqn_kwargs,
+        )
+        rewards = f["features"].astype(np.float64) @ check_weights(weights)
+        terminations, truncations = f["terminations"].astype(bool), f["truncations"].astype(bool)
+        for i in range(n):
+            model.replay_buffer.add(
+                f["observations"][i : i + 1],
+                f["next_observations"][i : i + 1],
+                f["actions"][i : i + 1],
+                rewards[i : i + 1],
+                np.array([terminations[i] or truncations[i]]),
+                [{"TimeLimit.truncated": bool(truncations[i] and not terminations[i])}],
+            )
+        model.set_logger(configure(folder=None, format_strings=[]))
+        # DQN.train does not refresh the target network (collect_rollouts does): do it between chunks.
+        interval = max(1, model.target_update_interval // 4)
+        for done in range(0, self.gradient_steps, interval):
+            model.train(gradient_steps=min(interval, self.gradient_steps - done), batch_size=model.batch_size)
+            polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), model.tau)
+            polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
+        model.exploration_rate = self.exploration_rate
         return model
 
 
