@@ -124,6 +124,7 @@ class Sim3:
 class _Episode:
     """Geometry of one episode (between two ``log_map`` calls), kept for alignment and the top-down plot."""
 
+    map_spec: MapSpec | None = None
     gt: list[np.ndarray] = field(default_factory=list)
     est: list[np.ndarray] = field(default_factory=list)
     # The first frame's (T_wc_gt, T_wc_est) pair with an estimate, for straight trajectories.
@@ -184,7 +185,7 @@ def default_blueprint() -> rrb.Blueprint:
 class Recorder:
     """Writes one rerun ``.rrd`` file of a run; use as a context manager or call :meth:`close`.
 
-    Entities (all under the ``step`` and ``frame`` timelines; the floor plan is static):
+    Entities (all under the ``step`` and ``frame`` timelines):
     ``/world/floor_plan/{walls,occupancy,starts,goals}``, ``/world/camera`` (ground-truth
     camera-to-world ``Transform3D``), ``/world/camera/image`` (``Pinhole`` with the true K and a JPEG
     ``EncodedImage``), ``/world/camera/image/keypoints``, ``/world/map``, ``/world/gt_trajectory``,
@@ -282,7 +283,7 @@ class Recorder:
         self.camera_matrix = np.asarray(camera_matrix, dtype=float).reshape(3, 3)
         self._pinhole_resolution = None
         self._last_map_frame = None
-        self.episodes.append(_Episode())
+        self.episodes.append(_Episode(map_spec=map_spec))
         # Anything logged before the first frame or step of this episode (e.g. the global path) lands here.
         self._rec.set_time("frame", sequence=self._next_frame)
         self._rec.set_time("step", sequence=self._next_step)
@@ -444,7 +445,8 @@ class Recorder:
     def save_topdown(self, png_path: str | os.PathLike, *, title: str | None = None) -> Path:
         """Draw the recorded run from above into a PNG (matplotlib): floor plan, trajectories, map, decisions.
 
-        Works before or after :meth:`close`.
+        Shows the last map's floor plan and the episodes recorded on that map. Works before or after
+        :meth:`close`.
 
         :param png_path: the PNG to write (atomically).
         :param title: plot title; the map name when None.
@@ -496,6 +498,8 @@ class Recorder:
         if self.path_xy is not None:
             ax.plot(self.path_xy[:, 0], self.path_xy[:, 1], "--", color="purple", lw=1.2, label="global path")
         for episode in self.episodes:
+            if spec is not None and episode.map_spec is not None and episode.map_spec.name != spec.name:
+                continue  # drawn on another map's floor plan it would mislead
             if episode.alignment is not None and len(episode.map_points):
                 pts = episode.alignment.apply(episode.map_points)
                 ax.scatter(pts[:, 0], pts[:, 1], s=2, c=episode.map_colors / 255.0, alpha=0.6, linewidths=0)
@@ -585,6 +589,8 @@ class Recorder:
             self._rec.log(f"/metrics/{name}", rr.SeriesLines(names=[label], colors=[color]), static=True)
 
     def _log_floor_plan(self, spec: MapSpec) -> None:
+        # Temporal, not static: one file may hold episodes on several maps (``slamirl evaluate``).
+        self._rec.log("/world/floor_plan", rr.Clear(recursive=True))
         starts, ends = np.array([w.start for w in spec.walls]), np.array([w.end for w in spec.walls])
         if len(spec.walls):
             heights = np.array([w.height for w in spec.walls])
@@ -604,7 +610,6 @@ class Recorder:
                     labels=[w.texture or "untextured" for w in spec.walls],
                     show_labels=False,
                 ),
-                static=True,
             )
         # Textured floor is what keeps a downward-looking view trackable: tint it, leave plain floor bare.
         floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
@@ -621,7 +626,6 @@ class Recorder:
                     colors=[(235, 215, 170, 110)],
                     fill_mode="solid",
                 ),
-                static=True,
             )
         assert spec.occupancy is not None
         rows, cols = np.nonzero(spec.occupancy)
@@ -632,7 +636,6 @@ class Recorder:
         self._rec.log(
             "/world/floor_plan/occupancy",
             rr.Points3D(cells, colors=[(230, 120, 120, 90)], radii=[spec.resolution / 2]),
-            static=True,
         )
         names, poses = list(spec.starts), np.array(list(spec.starts.values()), dtype=float).reshape(-1, 3)
         self._rec.log(
@@ -643,7 +646,6 @@ class Recorder:
                 colors=[(0, 120, 255)],
                 labels=names,
             ),
-            static=True,
         )
         goal_names, goals = list(spec.goals), np.array(list(spec.goals.values()), dtype=float).reshape(-1, 2)
         self._rec.log(
@@ -654,7 +656,6 @@ class Recorder:
                 radii=[0.12],
                 labels=goal_names,
             ),
-            static=True,
         )
 
     def _log_image(self, image: np.ndarray, result: TrackingResult) -> None:
@@ -664,7 +665,6 @@ class Recorder:
             self._rec.log(
                 "/world/camera/image",
                 rr.Pinhole(image_from_camera=self.camera_matrix, resolution=[width, height], image_plane_distance=0.3),
-                static=True,
             )
             self._pinhole_resolution = (width, height)
         # JPEG keeps the file (and the batcher's work) small; cv2 encodes BGR, the env renders RGB.
