@@ -12,12 +12,14 @@ import sys
 from collections import defaultdict
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 import pytest
 import rerun as rr
 import rerun.chunk
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
 
+import sb3_slamirl
 from sb3_slamirl.recording import METRICS, Recorder, Sim3
 from sb3_slamirl.slam.types import TrackingResult, TrackingState
 
@@ -63,8 +65,13 @@ def _to_tracker_frame(T_wc: np.ndarray) -> np.ndarray:
     return T
 
 
-def _record_episode(rec: Recorder, rng: np.random.Generator, n_steps: int, n_init_frames: int = 2) -> None:
-    """One synthetic episode: initialisation frames without a pose, then one frame and one step per step."""
+def _record_episode(
+    rec: Recorder, rng: np.random.Generator, n_steps: int, n_init_frames: int = 2, straight: bool = False
+) -> None:
+    """One synthetic episode: initialisation frames without a pose, then one frame and one step per step.
+
+    ``straight`` drives along a line at a constant heading (Umeyama's degenerate case).
+    """
     spec = _tiny_map()
     rec.log_map(spec, K)
     rec.log_path(np.column_stack([np.linspace(1.0, 3.0, 25), np.linspace(1.0, 2.0, 25)]))
@@ -73,6 +80,8 @@ def _record_episode(rec: Recorder, rng: np.random.Generator, n_steps: int, n_ini
     for frame in range(n_init_frames + n_steps):
         step = frame - n_init_frames
         x, y, yaw = 1.0 + 0.05 * frame, 1.0 + 0.02 * frame + 0.05 * np.sin(frame), 0.3 + 0.05 * np.cos(frame)
+        if straight:
+            x, y, yaw = 1.0 + 0.05 * frame * np.cos(0.3), 1.0 + 0.05 * frame * np.sin(0.3), 0.3
         T_gt = _pose(x, y, yaw)
         T_est = np.full((4, 4), np.nan) if step < 0 else _to_tracker_frame(T_gt)
         keypoints = rng.uniform((0, 0), (96, 72), (40, 2)).astype(np.float32)
@@ -118,6 +127,37 @@ def _read_back(path: Path) -> tuple[dict[str, int], dict[str, int], dict[str, li
     return static, temporal, steps
 
 
+def test_real_env_run_is_recorded_with_every_frame_and_step(tmp_path):
+    path = tmp_path / "env.rrd"
+    with Recorder(path, recording_name="map1 seed 0") as rec:
+        env = gym.make(sb3_slamirl.ENV_ID, map_name="map1", width=160, height=120, recorder=rec)
+        env.reset(seed=0)
+        n_steps = 0
+        for turn in (0.0, 3.0, -3.0):
+            _, _, terminated, truncated, _ = env.step(env.unwrapped.encode_action(1, turn))
+            n_steps += 1
+            if terminated or truncated:
+                break
+        frames_per_step = env.unwrapped.frames_per_step
+        env.close()
+    _, temporal, steps = _read_back(path)
+
+    n_frames = len(rec.episodes[0].gt)
+    assert n_frames > n_steps * frames_per_step  # reset's initialisation frames come first
+    for entity in ("/world/camera", "/world/camera/image/keypoints", "/world/gt_trajectory"):
+        assert temporal[entity] == n_frames, entity
+    assert temporal["/world/camera/image"] == n_frames + 1  # the images and one Pinhole
+    assert temporal["/world/est_trajectory"] == n_frames
+    assert temporal["/world/map"] > 0
+    assert temporal["/world/tracking_lost"] == (1 if terminated else 0)
+    for entity in ("walls", "occupancy", "starts", "goals"):
+        assert temporal[f"/world/floor_plan/{entity}"] == 1
+    for name in ("delta_fov", "n_inliers", "n_matches", "tracker_state", "reward", "collision"):
+        times = steps[f"/metrics/{name}"]
+        assert len(times) == n_steps and times == sorted(set(times)), name
+    assert len(rerun.chunk.RrdReader(path).blueprints()) == 1
+
+
 def test_recorded_run_holds_entities_with_one_row_per_frame_and_step(tmp_path):
     path = tmp_path / "run.rrd"
     n_steps, n_init = 12, 2
@@ -125,11 +165,13 @@ def test_recorded_run_holds_entities_with_one_row_per_frame_and_step(tmp_path):
         _record_episode(rec, np.random.default_rng(0), n_steps, n_init)
     static, temporal, steps = _read_back(path)
 
+    assert static["/world"] == 1  # z-up view coordinates
+    assert static["/world/camera/image/keypoints"] == 1  # the keypoint classes' AnnotationContext
     for entity in ("walls", "occupancy", "starts", "goals"):
-        assert static[f"/world/floor_plan/{entity}"] == 1
-    assert static["/world/camera/image"] == 1  # the Pinhole
+        assert temporal[f"/world/floor_plan/{entity}"] == 1
     n_frames = n_init + n_steps
-    for entity in ("/world/camera", "/world/camera/image", "/world/camera/image/keypoints", "/world/gt_trajectory"):
+    assert temporal["/world/camera/image"] == n_frames + 1  # the images and one Pinhole
+    for entity in ("/world/camera", "/world/camera/image/keypoints", "/world/gt_trajectory"):
         assert temporal[entity] == n_frames, entity
     assert temporal["/world/est_trajectory"] == n_frames
     assert 0 < temporal["/world/map"] <= n_frames
@@ -141,9 +183,10 @@ def test_recorded_run_holds_entities_with_one_row_per_frame_and_step(tmp_path):
     assert len(rerun.chunk.RrdReader(path).blueprints()) == 1
 
 
-def test_estimate_is_sim3_aligned_to_ground_truth(tmp_path):
+@pytest.mark.parametrize("straight", [False, True])
+def test_estimate_is_sim3_aligned_to_ground_truth(tmp_path, straight):
     with Recorder(tmp_path / "run.rrd") as rec:
-        _record_episode(rec, np.random.default_rng(1), n_steps=10)
+        _record_episode(rec, np.random.default_rng(1), n_steps=10, straight=straight)
     episode = rec.episodes[-1]
     aligned, gt = episode.aligned_est(), np.asarray(episode.gt)
     known = np.all(np.isfinite(aligned), axis=1)
@@ -162,6 +205,19 @@ def test_restarted_counters_keep_timelines_increasing(tmp_path):
     assert sorted(steps["/metrics/reward"]) == list(range(9))
     assert temporal["/world/camera"] == (2 + 5) + (2 + 4)
     assert len(rec.episodes) == 2
+    assert temporal["/world/floor_plan/walls"] == 2  # each episode's map (a new MapSpec each time here)
+
+
+def test_planner_decisions_carry_their_q_value(tmp_path):
+    path = tmp_path / "decisions.rrd"
+    with Recorder(path) as rec:
+        rec.log_map(_tiny_map(), K)
+        for step in (1, 2, 3):
+            rec.log_decision(step, (1.0 + step, 1.0), safe=step != 2, reason="Q below threshold", q_value=-step)
+    _, temporal, steps = _read_back(path)
+    assert steps["/metrics/q_value"] == [1, 2, 3]
+    assert temporal["/world/plan/decisions"] == 3
+    assert [safe for _, _, _, safe, _ in rec.decisions] == [True, False, True]
 
 
 def test_rerun_cli_verifies_the_file_and_topdown_png_is_written(tmp_path):
