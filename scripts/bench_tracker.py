@@ -6,7 +6,7 @@ pre-rendered frames, interleaved, so load from other processes hits both alike. 
 tracker's trajectory after Sim(3) alignment (evo), as a percentage of the ground-truth path length.
 
     python scripts/bench_tracker.py                 # 320x240, 1000 features, slow motion on map1
-    python scripts/bench_tracker.py --step 0.2 --turn-deg 5.4
+    python scripts/bench_tracker.py --step 0.2 --turn-deg 5.4 --frames 40 --start 1 6.3 0  # the env's pace
 """
 
 from __future__ import annotations
@@ -23,20 +23,22 @@ from sb3_slamirl.slam import MonocularTracker, TrackerConfig, TrackingState
 from sb3_slamirl.slam.evaluation import trajectory_errors
 
 
-def robot_path(start: tuple[float, float, float], n: int, step: float, turn_deg: float) -> list[tuple]:
-    """Forward motion from ``start`` with a heading that swings by up to ``turn_deg`` per frame.
+def robot_path(start: tuple[float, float, float], n: int, step: float, turn_deg: float, period: int = 40) -> list:
+    """Forward motion from ``start`` with a heading that swings sinusoidally about the start heading.
 
     :param start: ``(x, y, yaw)`` of the first frame.
     :param n: number of frames.
     :param step: distance travelled per frame, metres.
-    :param turn_deg: amplitude of the per-frame heading change, degrees (a slow sinusoid).
+    :param turn_deg: largest heading change between two frames, degrees.
+    :param period: period of the swing, frames.
     :return: ``(x, y, yaw)`` of every frame.
     """
-    x, y, yaw = start
+    x, y, yaw0 = start
+    amplitude = math.radians(turn_deg) * period / (2 * math.pi)
     poses = []
     for i in range(n):
+        yaw = yaw0 + amplitude * math.sin(2 * math.pi * i / period)
         poses.append((x, y, yaw))
-        yaw += math.radians(turn_deg) * math.sin(2 * math.pi * i / 40)
         x += step * math.cos(yaw)
         y += step * math.sin(yaw)
     return poses
@@ -63,7 +65,7 @@ def main() -> None:
     parser.add_argument("--start", type=float, nargs=3, default=(1.5, 6.5, 0.0), help="x y yaw of the first frame")
     parser.add_argument("--frames", type=int, default=70)
     parser.add_argument("--step", type=float, default=0.1, help="metres per frame")
-    parser.add_argument("--turn-deg", type=float, default=1.0, help="amplitude of heading change per frame")
+    parser.add_argument("--turn-deg", type=float, default=1.0, help="largest heading change per frame")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--features", type=int, default=1000)

@@ -222,20 +222,25 @@ def refine_pose(
     return T, reprojection_inliers(K, T, obj, img, max_reproj_px)
 
 
-def dlt_normal_equations(K: np.ndarray, T_cw: np.ndarray, uv: np.ndarray) -> np.ndarray:
+def dlt_normal_equations(K: np.ndarray, T_cw: np.ndarray, uv: np.ndarray, points_w: np.ndarray) -> np.ndarray:
     """Each observation's contribution ``AᵀA`` to a point's multi-view linear (DLT) triangulation.
 
     Summing these over the views that see a point and taking the eigenvector of the smallest eigenvalue gives
-    its least-squares position over all views, at constant memory per point.
+    its least-squares position over all views, at constant memory per point. Rows are divided by the point's
+    current depth in the view, so the algebraic error approximates the angular reprojection error instead of
+    overweighting distant views.
 
     :param K: 3×3 camera matrix.
     :param T_cw: 4×4 pose of the view.
     :param uv: (N, 2) pixels of the points in this view.
+    :param points_w: (N, 3) current estimates of the points, for the weights.
     :return: (N, 4, 4) symmetric matrices.
     """
     x = np.c_[uv, np.ones(len(uv))] @ np.linalg.inv(K).T
     P = T_cw[:3]
     rows = np.stack([x[:, 0:1] * P[2] - P[0], x[:, 1:2] * P[2] - P[1]], axis=1)  # (N, 2, 4)
+    depth = points_w @ T_cw[2, :3] + T_cw[2, 3]
+    rows /= np.maximum(np.abs(depth), 1e-6)[:, None, None]
     return np.einsum("nki,nkj->nij", rows, rows)
 
 

@@ -89,6 +89,7 @@ def initialize_two_view(
     min_matches: int = 100,
     min_points: int = 50,
     min_parallax_deg: float = 1.0,
+    min_median_parallax_deg: float = 1.0,
     max_reproj_px: float = 2.0,
     seed: int = 0,
 ) -> TwoViewResult | None:
@@ -99,7 +100,9 @@ def initialize_two_view(
     :param uv2: (N, 2) matching pixels in the current view.
     :param min_matches: fewest matches worth trying.
     :param min_points: fewest well-triangulated points accepted.
-    :param min_parallax_deg: smallest per-point parallax kept, and smallest median parallax accepted.
+    :param min_parallax_deg: smallest parallax of a kept point.
+    :param min_median_parallax_deg: smallest median parallax of the kept points accepted; a longer baseline
+        gives a better first map and less scale drift later.
     :param max_reproj_px: RANSAC and triangulation reprojection threshold, pixels.
     :param seed: seed of OpenCV's RNG, set before each RANSAC.
     :return: the initialisation, or None when the pair is degenerate or fails a gate.
@@ -165,7 +168,7 @@ def initialize_two_view(
     c2 = invert_pose(T)[:3, 3]
     parallax = np.degrees(np.arccos(np.clip(parallax_cos(pts[ok], np.zeros(3), c2), -1.0, 1.0)))
     median_parallax = float(np.median(parallax))
-    if median_parallax < min_parallax_deg:
+    if median_parallax < min_median_parallax_deg:
         return None
     idx = np.flatnonzero(ok)
     median_depth = float(np.median(pts[idx, 2]))

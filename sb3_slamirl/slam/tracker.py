@@ -45,7 +45,8 @@ class TrackerConfig:
     :param init_min_matches: fewest reference-to-current matches to attempt (and keep) a two-view
         initialisation (ORB-SLAM: 100).
     :param init_min_points: fewest triangulated points for the initial map (ORB-SLAM: 50).
-    :param init_min_parallax_deg: smallest median parallax of the initial map (ORB-SLAM: 1°).
+    :param init_min_parallax_deg: smallest median parallax of the initial map (ORB-SLAM: 1°; more here, where
+        keypoints are noisier, to limit the scale drift a short first baseline causes).
     :param init_window: search radius for initialisation matches around their last position, × width.
     :param track_window: search radius around projected map points, × width.
     :param wide_window: search radius of the retry when the first pass finds too few matches, × width.
@@ -88,7 +89,7 @@ class TrackerConfig:
     edge_threshold: int = 19
     init_min_matches: int = 100
     init_min_points: int = 50
-    init_min_parallax_deg: float = 1.0
+    init_min_parallax_deg: float = 3.0
     init_window: float = 0.15
     track_window: float = 0.05
     wide_window: float = 0.2
@@ -300,7 +301,8 @@ class MonocularTracker:
             uv[ki],
             min_matches=c.init_min_matches,
             min_points=c.init_min_points,
-            min_parallax_deg=c.init_min_parallax_deg,
+            min_parallax_deg=c.tri_min_parallax_deg,
+            min_median_parallax_deg=c.init_min_parallax_deg,
             max_reproj_px=self._px320(c.tri_reproj_px),
             seed=self.seed,
         )
@@ -310,7 +312,8 @@ class MonocularTracker:
         kf0 = self._add_keyframe(np.eye(4), ref["uv"], ref["desc"], ref["colors"])
         kf1 = self._add_keyframe(init.T_cw, uv, desc, colors)
         normals = self._normals(init.points_w, [kf0.T_cw, kf1.T_cw])
-        M = dlt_normal_equations(self.K, kf0.T_cw, ref["uv"][qi]) + dlt_normal_equations(self.K, kf1.T_cw, uv[ki])
+        P = init.points_w
+        M = dlt_normal_equations(self.K, kf0.T_cw, ref["uv"][qi], P) + dlt_normal_equations(self.K, kf1.T_cw, uv[ki], P)
         ids = self.points.add(init.points_w, desc[ki], colors[ki], normals, kf1.index, M)
         kf0.point_ids[qi] = ids
         kf1.point_ids[ki] = ids
@@ -509,7 +512,9 @@ class MonocularTracker:
             if not ok.any():
                 continue
             i1, i2, pts = i1[ok], i2[ok], pts[ok]
-            M = dlt_normal_equations(self.K, nb.T_cw, nb.uv[i1]) + dlt_normal_equations(self.K, kf.T_cw, uv[i2])
+            M = dlt_normal_equations(self.K, nb.T_cw, nb.uv[i1], pts) + dlt_normal_equations(
+                self.K, kf.T_cw, uv[i2], pts
+            )
             ids = self.points.add(pts, desc[i2], colors[i2], self._normals(pts, [nb.T_cw, kf.T_cw]), kf.index, M)
             nb.point_ids[i1] = ids
             kf.point_ids[i2] = ids
@@ -531,7 +536,7 @@ class MonocularTracker:
         kp = np.flatnonzero(obs)
         idx = p.index_of(kf.point_ids[kp])
         kp, idx = kp[idx >= 0], idx[idx >= 0]
-        p.normal_eq[idx] += dlt_normal_equations(self.K, kf.T_cw, kf.uv[kp])
+        p.normal_eq[idx] += dlt_normal_equations(self.K, kf.T_cw, kf.uv[kp], p.xyz[idx])
         pts, ok = solve_normal_equations(p.normal_eq[idx])
         ok &= reprojection_inliers(self.K, kf.T_cw, pts, kf.uv[kp], self._px320(self.config.tri_reproj_px))
         p.xyz[idx[ok]] = pts[ok]
