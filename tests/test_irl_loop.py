@@ -80,9 +80,9 @@ def test_resume_after_an_interruption_gives_the_same_history(setting, tmp_path):
 
 def test_resume_checks_the_settings(setting, tmp_path):
     env, learner, mu_expert = setting
-    with pytest.raises(FileNotFoundError, match="nothing to resume"):
-        MaxMarginIRL(learner, env, mu_expert, IRLConfig(**FAST), run_dir=tmp_path).run(resume=True)
-    MaxMarginIRL(learner, env, mu_expert, IRLConfig(**FAST, max_iterations=1), run_dir=tmp_path).run()
+    # resuming where there is nothing to resume starts afresh
+    MaxMarginIRL(learner, env, mu_expert, IRLConfig(**FAST, max_iterations=1), run_dir=tmp_path).run(resume=True)
+    assert (tmp_path / "checkpoint.json").is_file()
     with pytest.raises(ValueError, match="other settings"):
         MaxMarginIRL(learner, env, mu_expert, IRLConfig(**FAST, max_iterations=2), run_dir=tmp_path).run(resume=True)
 

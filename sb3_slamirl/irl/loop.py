@@ -175,8 +175,9 @@ class MaxMarginIRL:
     def run(self, resume: bool = False) -> IRLResult:
         """Run Algorithm 1 to a stop criterion.
 
-        :param resume: continue from ``run_dir``'s checkpoint; without it an existing checkpoint
-            is an error, so that a finished run is never overwritten by accident.
+        :param resume: continue from ``run_dir``'s checkpoint, or start afresh when there is none;
+            without it an existing checkpoint is an error, so that a finished run is never
+            overwritten by accident.
         :return: the history, the best iteration and why the loop stopped.
         """
         cfg = self.config
@@ -313,8 +314,6 @@ class MaxMarginIRL:
     def _load(self, resume: bool) -> dict[str, Any] | None:
         path = self.checkpoint_path
         if path is None or not path.exists():
-            if resume and path is not None:
-                raise FileNotFoundError(f"nothing to resume: no IRL checkpoint at {path}")
             return None
         if not resume:
             raise FileExistsError(f"{path} exists; resume it or choose another run folder")
