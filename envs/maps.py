@@ -111,7 +111,7 @@ def _map3() -> MapSpec:
         bounds=(0.0, 14.0, 0.0, 14.0),
         floor_texture="plain_floor",
         floor_patches=[FloorPatch((0, 6, 0, 6), "checker0"), FloorPatch((7, 14, 10, 14), "checker2")],
-        starts={"S": (1.5, 3.0, 0.0)},
+        starts={"S": (2.0, 1.5, math.pi / 2)},
         goals={"G": (12.0, 12.0), "G2": (8.5, 13.0)},
     )
 
@@ -150,7 +150,7 @@ def _map4() -> MapSpec:
         bounds=(0.0, 18.0, 0.0, 16.0),
         floor_texture="plain_floor",
         floor_patches=[FloorPatch((0, 5, 0, 5), "checker0"), FloorPatch((0, 6, 10, 16), "checker1")],
-        starts={"S": (1.5, 2.5, 0.0)},
+        starts={"S": (2.5, 1.2, math.pi / 2)},
         goals={"G": (3.0, 13.0), "G2": (17.0, 8.0)},
     )
 
@@ -209,7 +209,15 @@ def _random_map(seed: int) -> MapSpec:
         name="random", walls=walls, bounds=(0.0, xmax, 0.0, ymax), floor_texture=floor, floor_patches=patches
     )
     start, goal = _far_free_pair(spec, rng)
-    spec.starts["S"] = (*start, float(rng.uniform(-math.pi, math.pi)))
+    # Face the midpoint of a textured wall 2 to 8 m away, so a tracker can initialise at the start.
+    targets = [
+        ((w.start[0] + w.end[0]) / 2, (w.start[1] + w.end[1]) / 2)
+        for w in walls
+        if w.texture in _TEXTURED
+        and 2.0 <= math.dist(start, ((w.start[0] + w.end[0]) / 2, (w.start[1] + w.end[1]) / 2)) <= 8.0
+    ]
+    tx, ty = targets[rng.integers(len(targets))] if targets else (xmax / 2, ymax / 2)
+    spec.starts["S"] = (*start, math.atan2(ty - start[1], tx - start[0]))
     spec.goals["G"] = goal
     return spec
 

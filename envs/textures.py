@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-_VERSION = 1
+_VERSION = 2
 """Bump when a generator changes, so stale cached PNGs are not reused."""
 
 WALL_TEXTURE_SIZE_M = (4.0, 2.5)
@@ -74,7 +74,7 @@ def _poster(seed: int) -> np.ndarray:
 
 
 def _bricks(seed: int) -> np.ndarray:
-    """Staggered bricks with per-brick colour, mortar lines and speckle."""
+    """Staggered bricks with per-brick colour and mortar lines, marked so no two stretches look alike."""
     rng = np.random.default_rng(seed)
     h, w = 640, 1024
     img = np.empty((h, w, 3), np.uint8)
@@ -86,8 +86,17 @@ def _bricks(seed: int) -> np.ndarray:
         for x in range(-offset, w, brick_w):
             color = np.clip(base + rng.normal(0, 28, 3), 0, 255)
             cv2.rectangle(img, (x + 3, y + 3), (x + brick_w - 3, y + brick_h - 3), tuple(color.tolist()), -1)
-    speckle = rng.normal(0, 10, (h, w, 1))
-    return np.clip(img + speckle, 0, 255).astype(np.uint8)
+    # Bricks alone repeat: stencilled marks and smooth (not per-texel, which would flicker) stains
+    # make every stretch of the wall distinct.
+    for _ in range(25):
+        x, y = int(rng.integers(0, w)), int(rng.integers(0, h))
+        if rng.random() < 0.5:
+            cv2.circle(img, (x, y), int(rng.integers(8, 40)), _rng_color(rng), -1)
+        else:
+            text = "".join(chr(int(c)) for c in rng.integers(65, 91, size=int(rng.integers(2, 5))))
+            cv2.putText(img, text, (x, y), cv2.FONT_HERSHEY_SIMPLEX, float(rng.uniform(1.0, 2.2)), _rng_color(rng), 4)
+    stains = cv2.resize(rng.normal(0, 18, (10, 16)), (w, h), interpolation=cv2.INTER_CUBIC)[..., None]
+    return np.clip(img + stains, 0, 255).astype(np.uint8)
 
 
 def _checker(seed: int) -> np.ndarray:

@@ -33,6 +33,10 @@ _PLAIN_RGBA = (0.6, 0.6, 0.6, 1.0)
 """Colour of walls and floors without a texture."""
 
 _FLOOR_PATCH_Z = 0.002
+TILE_M = 0.5
+"""Largest quad edge. TinyRenderer drops a triangle with a vertex behind the camera instead of clipping
+it, so big quads would vanish when the robot stands on or beside them; small ones lose only what is
+out of view anyway."""
 """Floor patches float this far above the floor so they never z-fight with it."""
 
 
@@ -55,14 +59,14 @@ def camera_pose(x: float, y: float, yaw: float, camera_height: float = CAMERA_HE
 
 
 def _seam_splits(start: float, length: float, period: float) -> list[tuple[float, float, float, float]]:
-    """Pieces ``(s0, s1, u0, u1)`` of ``[0, length]`` whose texture coordinate ``(start + s) / period``
-    stays within one repeat, with ``u0, u1`` in [0, 1]."""
+    """Pieces ``(s0, s1, u0, u1)`` of ``[0, length]``, at most :data:`TILE_M` long, whose texture
+    coordinate ``(start + s) / period`` stays within one repeat, with ``u0, u1`` in [0, 1]."""
     pieces = []
     s0 = 0.0
     while s0 < length - 1e-9:
         t0 = (start + s0) / period
         k = math.floor(t0 + 1e-9)
-        s1 = min(length, (k + 1) * period - start)
+        s1 = min(length, (k + 1) * period - start, s0 + TILE_M)
         pieces.append((s0, s1, t0 - k, (start + s1) / period - k))
         s0 = s1
     return pieces

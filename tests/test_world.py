@@ -1,7 +1,8 @@
+import cv2
 import numpy as np
 import pytest
 from sb3_slamirl.envs.maps import MAP_NAMES, make_map
-from sb3_slamirl.envs.textures import TEXTURES, texture_image
+from sb3_slamirl.envs.textures import TEXTURES, texture_path
 from sb3_slamirl.envs.world import FAR_M, CameraWorld
 
 
@@ -49,7 +50,8 @@ def test_impossible_resolution_is_rejected(width, height):
 
 
 def test_textures_are_distinct_and_low_texture_ones_are_flat():
-    images = {name: texture_image(name) for name in TEXTURES}
+    # The cached PNGs the worlds load (generated on first use).
+    images = {name: cv2.imread(texture_path(name)) for name in TEXTURES}
     textured = [name for name, info in TEXTURES.items() if not info.low_texture and name.startswith("poster")]
     for a in textured:
         for b in textured:

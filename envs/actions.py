@@ -1,0 +1,45 @@
+"""The env's discrete motions: direction (forward, backward) × a signed heading change of at most 27°."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+N_TURNS = 37
+"""Signed heading changes per direction."""
+
+TURNS_DEG: np.ndarray = np.linspace(-27.0, 27.0, N_TURNS)
+"""Heading change of each turn index, degrees: -27° to 27° in 1.5° steps (Table 1's Δθ grid)."""
+
+N_ACTIONS = 2 * N_TURNS
+"""Size of the env's ``Discrete`` action space."""
+
+
+def decode_action(action: Any) -> tuple[int, float]:
+    """``(direction, turn_deg)`` of an action index: direction +1 (forward) for ``a < 37``, else -1.
+
+    :param action: an index of ``Discrete(74)`` (an int or a 0-d integer array).
+    :raises ValueError: naming the value and the valid range when it is outside the space.
+    """
+    value = action.item() if isinstance(action, np.ndarray) and action.size == 1 else action
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not 0 <= value < N_ACTIONS:
+        raise ValueError(
+            f"action {action!r} is outside the action space Discrete({N_ACTIONS}): valid 0..{N_ACTIONS - 1}"
+        )
+    a = int(value)
+    return (1 if a < N_TURNS else -1), float(TURNS_DEG[a % N_TURNS])
+
+
+def encode_action(direction: int, turn_deg: float) -> int:
+    """The action index moving in ``direction`` with the turn nearest ``turn_deg``.
+
+    :param direction: +1 (forward) or -1 (backward).
+    :param turn_deg: signed heading change, degrees, within ±27°.
+    """
+    if direction not in (1, -1):
+        raise ValueError(f"direction must be +1 (forward) or -1 (backward), got {direction!r}")
+    if not abs(turn_deg) <= TURNS_DEG[-1] + 0.75:
+        raise ValueError(f"turn_deg={turn_deg} is outside the turns {TURNS_DEG[0]}..{TURNS_DEG[-1]} degrees")
+    index = int(np.argmin(np.abs(TURNS_DEG - turn_deg)))
+    return index if direction == 1 else N_TURNS + index

@@ -1,0 +1,396 @@
+"""``ActiveSlamEnv``: a ground robot with a monocular camera and the tracker in the loop.
+
+Each MDP step is one of the paper's discrete motions: forward or backward about a metre while the
+heading changes by a signed Δθ of at most 27°. The motion is rendered as a short video of
+``frames_per_step`` frames that the monocular tracker consumes; the step's ΔFOV is the number of
+map points the tracker holds as pose inliers both before and after it. The episode ends
+(terminated) when tracking is LOST, or is truncated at ``max_steps``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from sb3_slamirl.envs.actions import N_ACTIONS, decode_action, encode_action
+from sb3_slamirl.envs.map_spec import MapSpec
+from sb3_slamirl.envs.maps import MAP_NAMES, make_map
+from sb3_slamirl.envs.tabular import TableOneDiscretizer
+from sb3_slamirl.envs.world import CameraWorld
+
+from sb3_slamirl.features import FEATURE_NAMES, FOV_CAP, expert_reward, step_features
+from sb3_slamirl.slam import MonocularTracker, TrackingResult, TrackingState
+
+OBSERVATION_NAMES: tuple[str, ...] = (
+    "delta_fov",
+    "tracked_points",
+    "inlier_ratio",
+    "state_ok",
+    "state_poor",
+    "state_lost",
+    "odom_direction",
+    "odom_turn",
+    "odom_distance",
+    "bumped",
+    "odom_x",
+    "odom_y",
+    "odom_cos_yaw",
+    "odom_sin_yaw",
+)
+"""Components of the vector observation; see :class:`ActiveSlamEnv`."""
+
+_INIT_STEP_M = 0.05
+"""Translation per frame of the careful initialisation motion."""
+
+_COLLISION_CHECK_M = 0.05
+"""Spacing of the occupancy checks along a motion."""
+
+_ODOM_LIMIT = 10.0
+"""Bound of the scaled odometry position (100 m, beyond any map): keeps the Box finite."""
+
+
+class ActiveSlamEnv(gym.Env):
+    """A robot with a forward-facing monocular camera in a pybullet map, with the tracker in the loop.
+
+    **Actions** ``Discrete(74)``: index ``a`` moves forward if ``a < 37``, else backward, and turns
+    by ``TURNS_DEG[a % 37]`` (−27° to 27°, 1.5° apart, positive counter-clockwise) along a circular arc
+    of length ``step_length``. See :meth:`decode_action` and :meth:`encode_action`.
+
+    **Observation** (``observation="vector"``): a float32 vector, :data:`OBSERVATION_NAMES`:
+
+    0. ``delta_fov``: ``min(ΔFOV, 600) / 600`` of the last step (Table 1's state; 0 after reset);
+    1. ``tracked_points``: ``min(n_inliers, 600) / 600`` of the last frame;
+    2. ``inlier_ratio``: ``n_inliers / n_matches`` of the last frame (0 without matches);
+    3. to 5. one-hot tracker state OK, POOR, LOST;
+    6. ``odom_direction``: +1 / −1 of the last step (0 after reset);
+    7. ``odom_turn``: the last step's commanded Δθ / 30°;
+    8. ``odom_distance``: the last step's commanded distance / ``step_length`` (0 when a wall stopped it);
+    9. ``bumped``: 1 if the last step hit a wall;
+    10. to 13. odometry pose relative to the start: ``x / 10 m``, ``y / 10 m``, ``cos``, ``sin`` of the
+        heading, integrated from commanded motions (so it drifts from the truth under actuation noise);
+        positions clipped to ±10 (100 m).
+
+    ``observation="dict"`` gives ``{"vector": ..., "image": uint8 (H, W, 3)}`` for SB3's
+    ``MultiInputPolicy``.
+
+    **Motion** is kinematic and exact. Walls stop the robot short: the motion ends at the last
+    collision-free point of its arc (``info["collision"]``). ``actuation_noise`` σ scales the executed
+    arc length and turn by ``1 + σ·N(0, 1)`` each and adds ``2σ·N(0, 1)`` degrees of heading drift.
+
+    **Reward**: :func:`sb3_slamirl.features.expert_reward` (Algorithm 2, with ΔFOV capped by ``min``).
+
+    :param map_name: one of :data:`sb3_slamirl.envs.maps.MAP_NAMES`. ``random`` draws a new procedural map
+        at every reset from ``np_random`` unless ``map_seed`` fixes it.
+    :param width: image width, pixels.
+    :param height: image height, pixels.
+    :param render_mode: ``"rgb_array"`` (the last camera frame) or None.
+    :param step_length: arc length of one step, metres.
+    :param frames_per_step: frames rendered and tracked along each step's motion (the last at its end).
+    :param max_steps: steps after which an episode is truncated.
+    :param actuation_noise: σ of the actuation noise (0 for exact motion).
+    :param observation: ``"vector"`` or ``"dict"``.
+    :param start: a named start of the map (e.g. ``"S"``), or ``"random"`` for a random free pose.
+    :param recorder: optional object with ``log_map``, ``log_frame`` and ``log_step`` (e.g.
+        :class:`sb3_slamirl.recording.Recorder`), called at reset, every frame and every step.
+    :param tracker_kwargs: keyword arguments of :class:`sb3_slamirl.slam.MonocularTracker`.
+    :param init_max_frames: frames of careful motion allowed for the tracker to initialise at reset.
+    :param init_settle_frames: frames the careful motion goes on once the tracker is OK, so the first
+        step starts from a map of a few keyframes rather than the bare two-view one.
+    :param map_seed: fixed seed of the ``random`` map; None for a new map each reset.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        map_name: str = "map1",
+        width: int = 320,
+        height: int = 240,
+        render_mode: str | None = "rgb_array",
+        step_length: float = 1.0,
+        frames_per_step: int = 4,
+        max_steps: int = 200,
+        actuation_noise: float = 0.0,
+        observation: str = "vector",
+        start: str = "S",
+        recorder: Any = None,
+        tracker_kwargs: dict[str, Any] | None = None,
+        init_max_frames: int = 60,
+        init_settle_frames: int = 6,
+        map_seed: int | None = None,
+    ) -> None:
+        if map_name not in MAP_NAMES:
+            raise ValueError(f"unknown map_name {map_name!r}; valid choices: {list(MAP_NAMES)}")
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"unknown render_mode {render_mode!r}; valid choices: [None, 'rgb_array']")
+        if observation not in ("vector", "dict"):
+            raise ValueError(f"unknown observation {observation!r}; valid choices: ['vector', 'dict']")
+        if not step_length > 0:
+            raise ValueError(f"step_length must be positive, got {step_length}")
+        for label, value in (("frames_per_step", frames_per_step), ("max_steps", max_steps)):
+            if int(value) != value or value < 1:
+                raise ValueError(f"{label} must be a positive integer, got {value!r}")
+        if not actuation_noise >= 0:
+            raise ValueError(f"actuation_noise must be >= 0, got {actuation_noise}")
+        self.map_name = map_name
+        self.render_mode = render_mode
+        self.step_length = float(step_length)
+        self.frames_per_step = int(frames_per_step)
+        self.max_steps = int(max_steps)
+        self.actuation_noise = float(actuation_noise)
+        self.observation_mode = observation
+        self.recorder = recorder
+        self.init_max_frames = int(init_max_frames)
+        self.init_settle_frames = int(init_settle_frames)
+        self.map_seed = map_seed
+        spec = make_map(map_name, seed=0 if map_seed is None else map_seed)
+        if start != "random" and start not in spec.starts:
+            raise ValueError(f"unknown start {start!r} on {map_name}; valid choices: {[*spec.starts, 'random']}")
+        self.start = start
+        self.world = CameraWorld(spec, width, height)
+        self.camera_matrix: np.ndarray = self.world.camera_matrix.copy()
+        self.tracker = MonocularTracker(self.camera_matrix, **(tracker_kwargs or {}))
+        self.feature_names: tuple[str, ...] = FEATURE_NAMES
+        self.tabular_discretizer = TableOneDiscretizer()
+
+        self.action_space = spaces.Discrete(N_ACTIONS)
+        high = np.ones(len(OBSERVATION_NAMES), dtype=np.float32)
+        low = np.zeros(len(OBSERVATION_NAMES), dtype=np.float32)
+        low[[6, 7, 12, 13]] = -1.0
+        low[[10, 11]], high[[10, 11]] = -_ODOM_LIMIT, _ODOM_LIMIT
+        vector = spaces.Box(low, high, dtype=np.float32)
+        if observation == "dict":
+            image = spaces.Box(0, 255, (self.world.height, self.world.width, 3), dtype=np.uint8)
+            self.observation_space: spaces.Space = spaces.Dict({"vector": vector, "image": image})
+        else:
+            self.observation_space = vector
+
+        self._pose = np.zeros(3)
+        self._odom = np.zeros(3)
+        self._frame = np.zeros((self.world.height, self.world.width, 3), dtype=np.uint8)
+        self._result = TrackingResult(TrackingState.NOT_INITIALIZED, None)
+        self._frame_index = 0
+        self._step_index = 0
+
+    @property
+    def map_spec(self) -> MapSpec:
+        """The current map (walls, occupancy grid, named starts and goals)."""
+        return self.world.map_spec
+
+    decode_action = staticmethod(decode_action)
+    encode_action = staticmethod(encode_action)
+
+    # ------------------------------------------------------------------ gymnasium API
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        """Start an episode: place the robot, then move it carefully until the tracker initialises.
+
+        :param seed: seeds ``np_random``, hence the random map, random start and actuation noise.
+        :param options: unused.
+        :raises RuntimeError: when the tracker cannot initialise within ``init_max_frames`` frames.
+        """
+        super().reset(seed=seed)
+        new_maps = self.map_name == "random" and self.map_seed is None
+        # A random pose or map may face too little texture to initialise: draw another, a few times.
+        attempts = 5 if new_maps or self.start == "random" else 1
+        for _ in range(attempts):
+            if new_maps:
+                self.world.set_map(make_map("random", seed=int(self.np_random.integers(2**31))))
+            if self.recorder is not None:
+                self.recorder.log_map(self.map_spec, self.camera_matrix)
+            self._frame_index = 0
+            self._step_index = 0
+            self._pose = self._start_pose()
+            if self._initialise_tracker():
+                break
+        else:
+            raise RuntimeError(
+                f"the tracker could not initialise on {self.map_name} from start {self.start!r} "
+                f"(pose {np.round(self._pose, 2).tolist()}) within {self.init_max_frames} frames: "
+                f"last state {self._result.state.name}, {self._result.n_matches} matches. "
+                "Is the view textured (the 'textureless' map never initialises)?"
+            )
+        self._odom = np.zeros(3)
+        self._ids_before = self._result.map_point_ids
+        obs = self._observation(delta_fov=0, direction=0, turn_deg=0.0, distance=0.0, collision=False)
+        return obs, self._pose_info()
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Execute one motion, tracking every frame along it.
+
+        :param action: an index of ``Discrete(74)``.
+        """
+        direction, turn_deg = self.decode_action(action)
+        length, turn = self.step_length, math.radians(turn_deg)
+        if self.actuation_noise > 0:
+            n = self.np_random.normal(size=3)
+            length *= 1.0 + self.actuation_noise * n[0]
+            turn = turn * (1.0 + self.actuation_noise * n[1]) + math.radians(2.0 * self.actuation_noise * n[2])
+        reach, collision = self._free_fraction(direction, length, turn)
+        start = self._pose.copy()
+        for k in range(1, self.frames_per_step + 1):
+            self._pose = _arc_pose(start, direction, length, turn, reach * k / self.frames_per_step)
+            self._track_frame()
+        executed_turn_deg = math.degrees(reach * turn)
+
+        # Odometry integrates the commanded motion up to where the bumper stopped it.
+        commanded_turn = math.radians(turn_deg)
+        self._odom = _arc_pose(self._odom, direction, self.step_length, commanded_turn, reach)
+        ids_after = self._result.map_point_ids
+        delta_fov = int(np.intersect1d(self._ids_before, ids_after, assume_unique=True).size)
+        self._ids_before = ids_after
+        slam_failed = self._result.state == TrackingState.LOST
+        features = step_features(direction, executed_turn_deg, delta_fov, slam_failed)
+        reward = float(expert_reward(delta_fov, executed_turn_deg, slam_failed))
+        self._step_index += 1
+        info = {
+            "features": features,
+            "delta_fov": delta_fov,
+            "delta_theta_deg": executed_turn_deg,
+            "direction": direction,
+            "collision": collision,
+            "distance_m": reach * length,
+            **self._pose_info(),
+        }
+        obs = self._observation(delta_fov, direction, turn_deg, reach, collision)
+        if self.recorder is not None:
+            self.recorder.log_step(self._step_index, info, reward)
+        truncated = self._step_index >= self.max_steps and not slam_failed
+        return obs, reward, slam_failed, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        """The last camera frame (``rgb_array``), or None without a render mode."""
+        return self._frame.copy() if self.render_mode == "rgb_array" else None
+
+    def close(self) -> None:
+        """Release the pybullet client."""
+        self.world.close()
+
+    # ------------------------------------------------------------------ internals
+
+    def _start_pose(self) -> np.ndarray:
+        if self.start != "random":
+            return np.array(self.map_spec.starts[self.start], dtype=float)
+        spec = self.map_spec
+        xmin, xmax, ymin, ymax = spec.bounds
+        while True:
+            x, y = self.np_random.uniform(xmin, xmax), self.np_random.uniform(ymin, ymax)
+            # A metre of clearance ahead and behind leaves room for the initialisation motion.
+            yaw = self.np_random.uniform(-math.pi, math.pi)
+            ahead = [(x + s * math.cos(yaw), y + s * math.sin(yaw)) for s in np.linspace(-1.0, 1.0, 9)]
+            if all(spec.is_free(px, py) for px, py in ahead):
+                return np.array([x, y, yaw])
+
+    def _initialise_tracker(self) -> bool:
+        """Track a careful forward (or, at a wall, backward) glide until the tracker has been OK for
+        ``init_settle_frames`` frames, so the episode starts from a map of several keyframes."""
+        self.tracker.reset()
+        self._track_frame()
+        direction, ok_frames = 1, 0
+        for _ in range(self.init_max_frames):
+            ok_frames = ok_frames + 1 if self._result.state == TrackingState.OK else 0
+            if ok_frames > self.init_settle_frames:
+                return True
+            if self._result.state == TrackingState.LOST:
+                # A map lost while settling is useless: start the initialisation over.
+                self.tracker.reset()
+            reach, _ = self._free_fraction(direction, _INIT_STEP_M, 0.0)
+            if reach < 1.0:
+                direction = -direction
+                continue
+            self._pose = _arc_pose(self._pose, direction, _INIT_STEP_M, 0.0, 1.0)
+            self._track_frame()
+        return self._result.state == TrackingState.OK
+
+    def _free_fraction(self, direction: int, length: float, turn: float) -> tuple[float, bool]:
+        """Fraction of the arc the robot can drive before a wall, and whether a wall stops it."""
+        n = max(2, math.ceil(abs(length) / _COLLISION_CHECK_M))
+        for i in range(1, n + 1):
+            x, y, _ = _arc_pose(self._pose, direction, length, turn, i / n)
+            if not self.map_spec.is_free(x, y):
+                return (i - 1) / n, True
+        return 1.0, False
+
+    def _track_frame(self) -> None:
+        x, y, yaw = self._pose
+        self._frame = self.world.render(x, y, yaw)
+        self._result = self.tracker.track(self._frame)
+        if self.recorder is not None:
+            self.recorder.log_frame(
+                self._frame_index,
+                self._frame,
+                self._result,
+                self.world.camera_pose(x, y, yaw),
+                self._estimate(),
+                self.tracker.map_points,
+                self.tracker.map_colors,
+            )
+        self._frame_index += 1
+
+    def _estimate(self) -> np.ndarray:
+        # Unknown poses are +inf, not NaN: consumers test np.isfinite either way, and gymnasium's
+        # determinism check (np.allclose) holds inf equal to inf but never NaN equal to NaN.
+        T = self._result.T_wc
+        return np.full((4, 4), np.inf) if T is None else np.asarray(T, dtype=float)
+
+    def _pose_info(self) -> dict[str, Any]:
+        x, y, yaw = self._pose
+        result = self._result
+        return {
+            "tracker_state": result.state.name,
+            "pose_gt": self._pose.copy(),
+            "T_wc_gt": self.world.camera_pose(x, y, yaw),
+            "T_wc_est": self._estimate(),
+            "n_inliers": int(result.n_inliers),
+            "n_matches": int(result.n_matches),
+        }
+
+    def _observation(self, delta_fov: int, direction: int, turn_deg: float, distance: float, collision: bool) -> Any:
+        r = self._result
+        x, y, yaw = self._odom
+        vector = np.array(
+            [
+                min(delta_fov, FOV_CAP) / FOV_CAP,
+                min(r.n_inliers, FOV_CAP) / FOV_CAP,
+                min(r.n_inliers / r.n_matches, 1.0) if r.n_matches else 0.0,
+                r.state == TrackingState.OK,
+                r.state == TrackingState.POOR,
+                r.state == TrackingState.LOST,
+                direction,
+                turn_deg / 30.0,
+                distance,
+                collision,
+                np.clip(x / 10.0, -_ODOM_LIMIT, _ODOM_LIMIT),
+                np.clip(y / 10.0, -_ODOM_LIMIT, _ODOM_LIMIT),
+                math.cos(yaw),
+                math.sin(yaw),
+            ],
+            dtype=np.float32,
+        )
+        if self.observation_mode == "dict":
+            return {"vector": vector, "image": self._frame.copy()}
+        return vector
+
+
+def _arc_pose(pose: np.ndarray, direction: int, length: float, turn: float, fraction: float) -> np.ndarray:
+    """Pose after driving ``fraction`` of an arc of ``length`` metres that turns the heading by ``turn``.
+
+    :param pose: ``(x, y, yaw)`` at the start of the arc.
+    :param direction: +1 forward, −1 backward.
+    :param length: arc length, metres.
+    :param turn: heading change over the whole arc, radians.
+    :param fraction: part of the arc driven, 0 to 1.
+    """
+    x, y, yaw = pose
+    dyaw = turn * fraction
+    s = direction * length * fraction
+    if abs(dyaw) < 1e-9:
+        dx, dy = s * math.cos(yaw), s * math.sin(yaw)
+    else:
+        # Exact integration of a constant-curvature arc.
+        r = s / dyaw
+        dx, dy = r * (math.sin(yaw + dyaw) - math.sin(yaw)), r * (math.cos(yaw) - math.cos(yaw + dyaw))
+    return np.array([x + dx, y + dy, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw))])

@@ -1,0 +1,146 @@
+"""ActiveSlamEnv with real pybullet rendering and the real tracker, at small resolutions."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env as gym_check_env
+from gymnasium.utils.env_checker import data_equivalence
+from sb3_slamirl.envs import ActiveSlamEnv, decode_action, encode_action
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.vec_env import SubprocVecEnv
+
+import sb3_slamirl
+from sb3_slamirl import FEATURE_NAMES
+from sb3_slamirl.recording import Recorder
+
+SMALL = {"width": 128, "height": 96, "frames_per_step": 2}
+
+
+@pytest.mark.parametrize("map_name", ["map1", "map2", "map3", "map4", "random"])
+def test_both_checkers_pass_on_every_map(map_name):
+    env = gymnasium.make(sb3_slamirl.ENV_ID, map_name=map_name, max_steps=10, **SMALL)
+    gym_check_env(env.unwrapped)
+    sb3_check_env(env.unwrapped)
+    env.close()
+
+
+def test_dict_observation_adds_the_image_and_passes_the_checkers():
+    env = ActiveSlamEnv("map1", observation="dict", max_steps=5, **SMALL)
+    sb3_check_env(env)
+    obs, _ = env.reset(seed=0)
+    assert obs["image"].shape == (96, 128, 3) and obs["image"].dtype == np.uint8
+    assert np.array_equal(obs["image"], env.render())
+    env.close()
+
+
+def _rollout(env, seed, actions):
+    out = [env.reset(seed=seed)]
+    for a in actions:
+        out.append(env.step(a))
+        if out[-1][2] or out[-1][3]:
+            break
+    return out
+
+
+def test_same_seed_and_actions_give_identical_episodes():
+    env = ActiveSlamEnv("map2", actuation_noise=0.1, **SMALL)
+    actions = [18, 20, 55, 10, 18, 18]
+    first, second = _rollout(env, 7, actions), _rollout(env, 7, actions)
+    assert len(first) == len(second)
+    for a, b in zip(first, second):
+        assert data_equivalence(a, b, exact=True)
+    env.close()
+
+
+def test_step_info_follows_the_contract():
+    env = ActiveSlamEnv("map1", **SMALL)
+    assert env.feature_names == FEATURE_NAMES and env.camera_matrix.shape == (3, 3)
+    env.reset(seed=1)
+    _, reward, terminated, _, info = env.step(encode_action(1, 0.0))
+    assert info["features"].shape == (5,) and info["features"].dtype == np.float64
+    assert ((0 <= info["features"]) & (info["features"] <= 1)).all()
+    assert info["direction"] == 1 and info["features"][1] == 1.0
+    assert isinstance(info["delta_fov"], int) and info["delta_fov"] >= 0
+    assert info["tracker_state"] in ("OK", "POOR", "LOST", "NOT_INITIALIZED")
+    assert info["T_wc_gt"].shape == (4, 4) and info["T_wc_est"].shape == (4, 4)
+    assert np.allclose(info["T_wc_gt"][:2, 3], info["pose_gt"][:2])
+    assert reward == pytest.approx(sb3_slamirl.expert_reward(info["delta_fov"], info["delta_theta_deg"], terminated))
+    env.close()
+
+
+def test_actions_decode_to_direction_and_turn():
+    assert decode_action(0) == (1, -27.0) and decode_action(18) == (1, 0.0) and decode_action(73) == (-1, 27.0)
+    for a in range(74):
+        assert encode_action(*decode_action(a)) == a
+
+
+def test_a_wall_stops_the_robot_short():
+    # From S (1.5, 4) facing east, the partition wall at x = 5 is 3.5 m ahead: 2 m steps reach it.
+    env = ActiveSlamEnv("map1", step_length=2.0, **SMALL)
+    env.reset(seed=0)
+    collided = False
+    for _ in range(3):
+        _, _, terminated, _, info = env.step(encode_action(1, 0.0))
+        x, y, _ = info["pose_gt"]
+        assert env.map_spec.is_free(x, y)
+        if info["collision"]:
+            collided = True
+            assert info["distance_m"] < 2.0 and x < 5.0
+            break
+        if terminated:
+            break
+    assert collided
+    env.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        ({"map_name": "map9"}, r"map9.*valid choices.*map1"),
+        ({"width": 8}, r"impossible resolution 8x96.*\[32, 1920\]"),
+        ({"observation": "pixels"}, r"pixels.*vector.*dict"),
+        ({"start": "nowhere"}, r"nowhere.*'S'"),
+    ],
+)
+def test_bad_construction_names_the_value_and_the_choices(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        ActiveSlamEnv(**{**SMALL, **kwargs})
+
+
+def test_actions_outside_the_space_are_rejected():
+    env = ActiveSlamEnv("map1", **SMALL)
+    env.reset(seed=0)
+    for bad in (74, -1, 2.5, True):
+        with pytest.raises(ValueError, match=r"outside the action space Discrete\(74\).*0\.\.73"):
+            env.step(bad)
+    env.close()
+
+
+def test_a_textureless_room_cannot_initialise_and_says_why():
+    env = ActiveSlamEnv("textureless", init_max_frames=8, **SMALL)
+    with pytest.raises(RuntimeError, match="could not initialise on textureless"):
+        env.reset(seed=0)
+    env.close()
+
+
+def test_recorder_hooks_are_called(tmp_path):
+    with Recorder(tmp_path / "run.rrd") as recorder:
+        env = ActiveSlamEnv("map1", recorder=recorder, **SMALL)
+        env.reset(seed=0)
+        env.step(18)
+        env.close()
+    assert recorder.map_spec is env.map_spec
+    assert (tmp_path / "run.rrd").stat().st_size > 0
+
+
+def test_runs_under_subproc_vec_env():
+    def make():
+        return ActiveSlamEnv("map1", **SMALL)
+
+    vec = SubprocVecEnv([make, make], start_method="fork")
+    vec.seed(3)
+    obs = vec.reset()
+    assert obs.shape == (2, 14)
+    obs, rewards, _, infos = vec.step(np.array([18, 55]))
+    assert rewards.shape == (2,) and len(infos) == 2 and "features" in infos[0]
+    vec.close()
