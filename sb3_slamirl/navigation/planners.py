@@ -17,7 +17,7 @@ import numpy as np
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower
-from sb3_slamirl.navigation.path import GlobalPath, plan_path
+from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 
 _BUMPED = OBSERVATION_NAMES.index("bumped")
 
@@ -204,9 +204,13 @@ class SlamSafePlanner(RegularPlanner):
         if self.follower is None:
             self.plan(pose)
         elif self._detoured and self.follower.distance_to_path(pose) > self.replan_distance:
-            self.plan(pose)
-            self.n_replans += 1
-            replanned = True
+            try:
+                self.plan(pose)
+                self.n_replans += 1
+                replanned = True
+            except UnreachableGoalError:
+                # A drifted estimate can sit inside a wall or off the floor: keep following the old path.
+                pass
         assert self.follower is not None
         self._detoured = False
         ranked = self.follower.ranked(pose)
