@@ -1,9 +1,10 @@
 """Benchmark of the monocular tracker: cost per frame against the ORB floor, and trajectory accuracy.
 
 The ORB floor is what any feature-based tracker pays: greyscale conversion, ORB detection and description,
-and brute-force Hamming matching against the previous frame. Both are timed frame by frame on the same
-pre-rendered frames, interleaved, so load from other processes hits both alike. Accuracy is the ATE of the
-tracker's trajectory after Sim(3) alignment (evo), as a percentage of the ground-truth path length.
+and brute-force Hamming matching against the previous frame (detection alone is printed as well). All are
+timed frame by frame on the same pre-rendered frames, interleaved, so load from other processes hits them
+alike. Accuracy is the ATE of the tracker's trajectory after Sim(3) alignment (evo), as a percentage of the
+ground-truth path length.
 
     python scripts/bench_tracker.py                 # 320x240, 1000 features, slow motion on map1
     python scripts/bench_tracker.py --step 0.2 --turn-deg 5.4 --frames 40 --start 1 6.3 0  # the env's pace
@@ -95,16 +96,19 @@ def main() -> None:
     matcher = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
     orb_floor(orb, matcher, frames[0], None)  # warm-up
     clocks = {"wall": time.perf_counter, "cpu": time.process_time}
-    times = {(kind, clock): [] for kind in ("floor", "track") for clock in clocks}
+    times = {(kind, clock): [] for kind in ("detect", "floor", "track") for clock in clocks}
     states, keyframes = [], 0
     prev = None
     for frame in frames:
+        ta = {name: clock() for name, clock in clocks.items()}
+        orb.detectAndCompute(cv2.cvtColor(frame, cv2.COLOR_RGB2GRAY), None)
         t0 = {name: clock() for name, clock in clocks.items()}
         prev = orb_floor(orb, matcher, frame, prev)
         t1 = {name: clock() for name, clock in clocks.items()}
         result = tracker.track(frame)
         t2 = {name: clock() for name, clock in clocks.items()}
         for name in clocks:
+            times["detect", name].append(t0[name] - ta[name])
             times["floor", name].append(t1[name] - t0[name])
             times["track", name].append(t2[name] - t1[name])
         states.append(result.state)
@@ -116,13 +120,15 @@ def main() -> None:
     print(f"keyframes: {keyframes}, map points: {len(tracker.map_points)}")
     # CPU time is what the tracker costs; wall time also counts waiting for a shared CPU
     for clock in ("cpu", "wall"):
-        floor = np.array(times["floor", clock][first:]) * 1e3
-        track = np.array(times["track", clock][first:]) * 1e3
+        detect, floor, track = (np.array(times[kind, clock][first:]) * 1e3 for kind in ("detect", "floor", "track"))
         if len(floor) == 0:
             break
         for name, q in (("median", 50), ("p95", 95)):
-            f, t = np.percentile(floor, q), np.percentile(track, q)
-            print(f"{clock:>4} {name:>6}: ORB floor {f:6.2f} ms, tracker {t:6.2f} ms, ratio {t / f:4.2f}")
+            d, f, t = np.percentile(detect, q), np.percentile(floor, q), np.percentile(track, q)
+            print(
+                f"{clock:>4} {name:>6}: ORB floor {f:6.2f} ms, tracker {t:6.2f} ms, ratio {t / f:4.2f}"
+                f" (ORB detection alone {d:6.2f} ms, ratio {t / d:4.2f})"
+            )
     idx, est = tracker.trajectory
     if len(idx) >= 3:
         err = trajectory_errors(idx, est, gt[idx])
