@@ -34,7 +34,7 @@ import numpy as np
 from sb3_slamirl.io import atomic_path, read_json, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, feature_expectations
 from sb3_slamirl.irl.learners import Learner, TrainedPolicy
-from sb3_slamirl.irl.solvers import METHODS, ExpertMatchedError, solve_weights
+from sb3_slamirl.irl.solvers import METHODS, ExpertMatchedError, MarginStep, ProjectionStep, solve_weights
 
 SELECTION_CRITERIA = ("mean_length", "mu_distance")
 
@@ -191,38 +191,15 @@ class MaxMarginIRL:
         while stop is None:
             i = len(self.history)
             t0 = time.perf_counter()
-            mus = np.array([record.mu for record in self.history])
-            try:
-                step = solve_weights(cfg.method, self.mu_expert, mus)
-            except ExpertMatchedError:
-                stop = {"reason": "expert_matched", "weights": None, "margin": None}
-                break
-            w, margin = step.w, float(step.margin)
-            previous = self.history[-1].weights
-            if step.gaps[-1] <= cfg.epsilon:
-                stop = {"reason": "margin", "weights": w.tolist(), "margin": margin}
-            elif previous is not None and float(np.sum((w - np.asarray(previous)) ** 2)) <= cfg.epsilon:
-                stop = {"reason": "weights_converged", "weights": w.tolist(), "margin": margin}
-            elif i > cfg.max_iterations:
-                stop = {"reason": "max_iterations", "weights": w.tolist(), "margin": margin}
+            step, stop = self._solve()
             if stop is not None:
                 break
             solve_seconds = time.perf_counter() - t0
-
             t0 = time.perf_counter()
-            model = self.learner.learn(w, seed=cfg.seed + i)
-            learn_seconds = time.perf_counter() - t0
-            record = self._add(
-                i,
-                w,
-                margin,
-                getattr(step, "method", "projection"),
-                model,
-                {
-                    "learn": learn_seconds,
-                    "solve": solve_seconds,
-                },
-            )
+            model = self.learner.learn(step.w, seed=cfg.seed + i)
+            timing = {"learn": time.perf_counter() - t0, "solve": solve_seconds}
+            solver = step.method if isinstance(step, MarginStep) else "projection"
+            record = self._add(i, step.w, float(step.margin), solver, model, timing)
             if self._best() is record:
                 best_model, best_model_iteration = model, i
 
@@ -237,6 +214,25 @@ class MaxMarginIRL:
             final_margin=stop["margin"],
             best_model=best_model if best is not None and best.iteration == best_model_iteration else None,
         )
+
+    def _solve(self) -> tuple[MarginStep | ProjectionStep | None, dict[str, Any] | None]:
+        """Algorithm 1's solve and stop tests: the new step, and a stop record when a test holds."""
+        cfg = self.config
+        try:
+            step = solve_weights(cfg.method, self.mu_expert, np.array([record.mu for record in self.history]))
+        except ExpertMatchedError:
+            return None, {"reason": "expert_matched", "weights": None, "margin": None}
+        previous = self.history[-1].weights
+        reason = None
+        if step.gaps[-1] <= cfg.epsilon:
+            reason = "margin"
+        elif previous is not None and float(np.sum((step.w - np.asarray(previous)) ** 2)) <= cfg.epsilon:
+            reason = "weights_converged"
+        elif len(self.history) > cfg.max_iterations:
+            reason = "max_iterations"
+        if reason is None:
+            return step, None
+        return step, {"reason": reason, "weights": step.w.tolist(), "margin": float(step.margin)}
 
     def _add(
         self,
