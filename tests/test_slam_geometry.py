@@ -63,9 +63,10 @@ def test_two_view_initialisation_recovers_motion_up_to_scale() -> None:
     init = initialize_two_view(K, uv1, uv2, seed=0)
     assert init is not None and len(init.match_index) > 350
     scale = np.linalg.norm(init.T_cw[:3, 3]) / np.linalg.norm(T2[:3, 3])
-    np.testing.assert_allclose(init.T_cw[:3, :3], T2[:3, :3], atol=1e-6)
-    np.testing.assert_allclose(init.T_cw[:3, 3] / scale, T2[:3, 3], atol=1e-6)
-    np.testing.assert_allclose(init.points_w / scale, X[init.match_index], atol=1e-5)
+    # exact up to USAC's final estimate from noise-free points
+    np.testing.assert_allclose(init.T_cw[:3, :3], T2[:3, :3], atol=1e-5)
+    np.testing.assert_allclose(init.T_cw[:3, 3] / scale, T2[:3, 3], atol=1e-5)
+    np.testing.assert_allclose(init.points_w / scale, X[init.match_index], atol=1e-4)
 
 
 def test_two_view_initialisation_refuses_degenerate_pairs() -> None:

@@ -117,7 +117,7 @@ def initialize_two_view(
     score_e = 0.0
     cv2.setRNGSeed(seed)
     try:  # OpenCV 5 raises on zero-motion pairs; that is a rejected pair, not an error
-        E, mask_e = cv2.findEssentialMat(p1, p2, K, method=cv2.RANSAC, prob=0.999, threshold=sigma)
+        E, mask_e = cv2.findEssentialMat(p1, p2, K, method=cv2.USAC_ACCURATE, prob=0.999, threshold=sigma)
         if E is not None and mask_e is not None and E.shape[0] >= 3:
             inl = mask_e.ravel() > 0
             Kinv = np.linalg.inv(K)
@@ -133,7 +133,7 @@ def initialize_two_view(
     score_h = 0.0
     cv2.setRNGSeed(seed)
     try:
-        H, mask_h = cv2.findHomography(p1, p2, cv2.RANSAC, max_reproj_px)
+        H, mask_h = cv2.findHomography(p1, p2, cv2.USAC_ACCURATE, max_reproj_px)
         if H is not None and mask_h is not None and abs(np.linalg.det(H)) > 1e-12:
             inl = mask_h.ravel() > 0
             score_h = homography_score(H, p1, p2, sigma)
