@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import time
 import warnings
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
-import cvxpy as cp
 import numpy as np
+
+if TYPE_CHECKING:
+    import cvxpy as cp
 
 METHODS = ("max_margin", "projection")
 """Names accepted wherever a weight step is chosen (:func:`solve_weights`, the loop, the callback)."""
@@ -100,6 +102,8 @@ def _check_not_matched(mu_e: np.ndarray, mus: np.ndarray) -> None:
 
 
 def _solve(problem: cp.Problem, solver: str) -> float:
+    import cvxpy as cp
+
     start = time.perf_counter()
     try:
         problem.solve(solver=solver)
@@ -127,6 +131,8 @@ def max_margin_step(mu_expert: Any, mu_policies: Any, solver: str = "CLARABEL") 
     :raises ExpertMatchedError: when μ_E equals some μ_j or lies in their convex hull.
     :raises RuntimeError: when the solver fails or returns a status other than optimal/infeasible.
     """
+    import cvxpy as cp  # slow to import; only this step needs it
+
     mu_e, mus = _check_inputs(mu_expert, mu_policies)
     _check_not_matched(mu_e, mus)
     k = mu_e.size
