@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,7 @@ from scipy import stats
 from sb3_slamirl.io import atomic_path, write_json
 
 AGENTS = ("random", "expert", "irl")
+_AGENT_COLORS = {"random": "#9e9e9e", "expert": "#1f77b4", "irl": "#d62728"}
 DEFAULT_MAPS = ("map1", "map2", "map3", "map4")
 
 
@@ -113,16 +115,40 @@ def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, titl
     x = np.arange(len(summaries))
     means = np.array([s["mean"] for s in summaries])
     err = np.array([[s["mean"] - s["mean_ci"][0], s["mean_ci"][1] - s["mean"]] for s in summaries]).T
-    ax.bar(x, means, yerr=err, capsize=6, color=["#9e9e9e", "#1f77b4", "#d62728"][: len(x)], alpha=0.8)
+    colors = [_AGENT_COLORS.get(s["agent"], "#7f7f7f") for s in summaries]
+    ax.bar(x, means, yerr=err, capsize=6, color=colors, alpha=0.6, label="mean, t-interval")
     rng = np.random.default_rng(0)
     for i, s in enumerate(summaries):
         lengths = np.asarray(s["lengths"], dtype=float)
-        ax.scatter(i + rng.uniform(-0.2, 0.2, len(lengths)), lengths, s=8, color="black", zorder=3)
-        ax.scatter([i], [s["median"]], marker="_", s=400, color="white", zorder=4)
+        failed = np.asarray(s["terminated"], dtype=bool)
+        jitter = i + rng.uniform(-0.2, 0.2, len(lengths))
+        ax.scatter(
+            jitter[failed], lengths[failed], s=10, color="black", zorder=3, label="SLAM failure" if i == 0 else None
+        )
+        ax.scatter(
+            jitter[~failed],
+            lengths[~failed],
+            s=14,
+            facecolors="none",
+            edgecolors="black",
+            zorder=3,
+            label="hit the step cap" if i == 0 else None,
+        )
+        ax.scatter(
+            [i],
+            [s["median"]],
+            marker="D",
+            s=40,
+            color="white",
+            edgecolors="black",
+            zorder=4,
+            label="median" if i == 0 else None,
+        )
     ax.set_xticks(x, [s["agent"] for s in summaries])
     ax.set_ylabel("steps until SLAM failure")
     level = round(100 * summaries[0]["confidence"]) if summaries else 95
-    ax.set_title(title or f"Steps to SLAM failure (mean, {level} % t-interval; dots: episodes)", fontsize=9)
+    ax.set_title(title or f"Steps to SLAM failure ({level} % intervals; a dot per episode)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper left")
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:
@@ -156,6 +182,7 @@ def rollouts(
     n_episodes: int,
     seed: int,
     recorder: Any = None,
+    on_episode: Callable[[int, str, int, bool], None] | None = None,
 ) -> Survival:
     """Steps to SLAM failure of ``model`` over ``n_episodes`` episodes cycling through ``maps``.
 
@@ -170,6 +197,7 @@ def rollouts(
     :param n_episodes: episodes in all.
     :param seed: seed of episode 0.
     :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to.
+    :param on_episode: called after each episode with ``(episode, map, length, terminated)``, for progress.
     """
     from sb3_slamirl.envs import ActiveSlamEnv
     from sb3_slamirl.irl import feature_expectations
@@ -194,6 +222,8 @@ def rollouts(
                 # Only the lengths matter here, so any discount does; 0.9 is the learners' default.
                 mu = feature_expectations(env, model, n_episodes=1, gamma=0.9, seed=seed + e)
                 by_episode[e] = (int(mu.lengths[0]), bool(mu.terminated[0]), map_name)
+                if on_episode is not None:
+                    on_episode(e, map_name, *by_episode[e][:2])
         finally:
             env.close()
     order = sorted(by_episode)
@@ -264,7 +294,12 @@ def run(args: argparse.Namespace) -> int:
     try:
         for name, model in models.items():
             t0 = time.perf_counter()
-            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder))
+
+            def progress(e: int, map_name: str, length: int, failed: bool, name: str = name) -> None:
+                ended = "SLAM lost" if failed else "step cap"
+                print(f"  {name} episode {e + 1}/{args.episodes} on {map_name}: {length} steps ({ended})", flush=True)
+
+            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder, progress))
             s = results[-1]
             print(
                 f"{name}: median {np.median(s.lengths):.1f}, mean {s.lengths.mean():.1f} steps to SLAM failure over "
