@@ -2,12 +2,16 @@ import warnings
 
 import numpy as np
 import pytest
+import torch
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
+from sb3_slamirl.policies import TabularQ
 
 from sb3_slamirl.irl import (
     IRLConfig,
     MaxMarginIRL,
+    OfflineDQNLearner,
     OfflineTabularLearner,
+    OnlineLearner,
     collect_random_transitions,
     feature_expectations,
 )
@@ -92,3 +96,29 @@ def test_bad_config():
         IRLConfig(method="nope")
     with pytest.raises(ValueError, match="criterion"):
         IRLConfig(select_by="nope")
+
+
+@pytest.fixture
+def one_torch_thread():
+    # the test machine's cores are shared: torch's thread pool makes tiny networks several times slower
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def test_loop_runs_with_the_dqn_and_online_learners(setting, one_torch_thread):
+    env, learner, mu_expert = setting
+    config = IRLConfig(gamma=GAMMA, n_episodes=3, n_eval_episodes=2, max_iterations=1)
+    learners = [
+        OfflineDQNLearner(env, learner.dataset, gamma=GAMMA, gradient_steps=50),
+        OnlineLearner(
+            FeatureGridWorld,
+            lambda train_env, seed: TabularQ("TabularPolicy", train_env, gamma=GAMMA, learning_rate=0.5, seed=seed),
+            total_timesteps=1000,
+        ),
+    ]
+    for other in learners:
+        result = MaxMarginIRL(other, env, mu_expert, config).run()
+        assert result.n_iterations == 1 and result.stop_reason in ("max_iterations", "margin")
+        assert result.best_model is not None and hasattr(result.best_model, "predict")
