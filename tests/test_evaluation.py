@@ -39,7 +39,7 @@ def test_evaluate_command_end_to_end(tmp_path) -> None:
     from sb3_slamirl.io import read_json, write_json
 
     data = tmp_path / "data"
-    write_json(data / "config.json", {"width": 128, "height": 96, "max_steps": 3, "maps": ["map1"]})
+    write_json(data / "config.json", {"width": 160, "height": 120, "max_steps": 3, "maps": ["map1"]})
     out = tmp_path / "eval"
     args = ["evaluate", "--agents", "random", "--episodes", "2", "--data", str(data), "--out", str(out)]
     assert main(args) == 0

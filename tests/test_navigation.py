@@ -171,7 +171,7 @@ def test_navigate_bad_input_is_a_clear_error(tmp_path, monkeypatch) -> None:
 
 
 def test_short_real_navigation_runs(tmp_path, table_one_model: TabularQ) -> None:
-    tiny = {"width": 128, "height": 96}
+    tiny = {"width": 160, "height": 120}
     regular = navigate("map1", "regular", seed=0, max_steps=2, env_kwargs=tiny)
     assert regular.reason in {"goal reached", "SLAM lost", "believed at goal", "stuck", "step cap"}
     assert 1 <= regular.steps <= 2 and len(regular.trajectory_gt) == regular.steps + 1
