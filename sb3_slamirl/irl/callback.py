@@ -8,8 +8,9 @@ projection) and pushes them into the training env with ``env_method("set_weights
 Off-policy learners (DQN) keep old transitions in their replay buffer, with rewards computed by
 the old weights. The callback records each transition's features as it is collected and, with
 ``relabel_buffer=True`` (the default), rewrites the buffer's rewards with the new weights before
-the next gradient step, so the Q-network always learns the current reward. (Do not combine this
-with reward normalisation, e.g. ``VecNormalize(norm_reward=True)``: the relabelled rewards are raw.)
+the next gradient step, so the Q-network always learns the current reward. Rows it did not see
+collected (a buffer pre-filled with logged data) keep their rewards. Do not combine this with
+reward normalisation, e.g. ``VecNormalize(norm_reward=True)``: the relabelled rewards are raw.
 """
 
 from __future__ import annotations
@@ -84,6 +85,7 @@ class IRLCallback(BaseCallback):
         self.feature_names: tuple[str, ...] = ()
         self._next_update = update_every
         self._features: np.ndarray | None = None
+        self._seen = np.zeros(0, dtype=bool)
         self._relabel_pending = False
 
     def _on_training_start(self) -> None:
@@ -116,8 +118,10 @@ class IRLCallback(BaseCallback):
         if self.relabel_buffer and isinstance(buffer, ReplayBuffer):
             # on_step runs before the transition is stored, at index buffer.pos
             if self._features is None:
-                self._features = np.zeros((buffer.buffer_size, buffer.n_envs, self.expert_mu.size))
+                self._features = np.zeros((buffer.buffer_size, buffer.n_envs, self.expert_mu.size), dtype=np.float32)
+                self._seen = np.zeros(buffer.buffer_size, dtype=bool)
             self._features[buffer.pos] = np.stack([info["features"] for info in self.locals["infos"]])
+            self._seen[buffer.pos] = True
         if self.num_timesteps < self._next_update:
             return True
         self._next_update += self.update_every
@@ -126,8 +130,10 @@ class IRLCallback(BaseCallback):
     def _on_rollout_end(self) -> None:
         buffer = getattr(self.model, "replay_buffer", None)
         if self._relabel_pending and isinstance(buffer, ReplayBuffer) and self._features is not None:
-            size = buffer.buffer_size if buffer.full else buffer.pos
-            buffer.rewards[:size] = (self._features[:size] @ self.weights).astype(buffer.rewards.dtype)
+            # only transitions this callback saw collected: rows put there otherwise keep their rewards
+            seen = self._seen.copy()
+            seen[buffer.buffer_size if buffer.full else buffer.pos :] = False
+            buffer.rewards[seen] = (self._features[seen] @ self.weights).astype(buffer.rewards.dtype)
         self._relabel_pending = False
 
     def _update(self, mu: np.ndarray | None) -> bool:
