@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Iterator
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -22,7 +23,7 @@ from sb3_slamirl.navigation.path import (
     quintic_hermite,
 )
 from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
-from sb3_slamirl.navigation.run import navigate
+from sb3_slamirl.navigation.run import navigate, threshold_from_transitions
 from sb3_slamirl.navigation.threshold import choose_threshold
 
 TURNS = np.linspace(-27, 27, 37)
@@ -201,3 +202,17 @@ def test_tracker_pose_undoes_the_monocular_similarity() -> None:
     np.testing.assert_allclose(pose, odometry, atol=1e-6)
     # No tracker pose: the odometry stands.
     np.testing.assert_allclose(tracker.update(np.full((4, 4), np.nan), odometry + 1.0), odometry + 1.0)
+
+
+def test_threshold_from_logged_transitions(table_one_model: TabularQ) -> None:
+    # Transitions from ΔFOV bin 0 (obs[0] = 0) fail after a backward move, survive after a forward one.
+    fold = TableOneDiscretizer()
+    table_one_model.q_table[:] = 0.5
+    table_one_model.q_table[0, 20:] = -0.8
+    observations = np.zeros((6, 14), dtype=np.float32)
+    observations[3:, 0] = 0.5  # ΔFOV bin 10, where every Q is 0.5
+    actions = np.array([40, 18, 50, 40, 18, 50])  # backward, forward, backward in each state
+    failed = np.array([True, False, True, False, False, False])
+    data = SimpleNamespace(observations=observations, actions=actions, terminations=failed)
+    choice = threshold_from_transitions(table_one_model, data, fold)
+    assert -0.8 < choice.threshold < 0.5 and choice.youden_j == 1.0
