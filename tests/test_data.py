@@ -58,6 +58,12 @@ def test_minari_round_trip_keeps_every_field(tmp_path):
     np.testing.assert_array_equal(data.next_observations[:4], data.observations[1:5])
 
 
+def test_relative_dataset_path(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_minari("logs/ds", [episode(3, 0)], OBS_SPACE, ACT_SPACE)
+    assert len(load_transitions("logs/ds")) == 3
+
+
 def test_truncating_an_episode_marks_its_end():
     cut = episode(6, 0).truncated_to(4)
     assert len(cut) == 4 and cut.truncations[-1] and not cut.terminations.any()

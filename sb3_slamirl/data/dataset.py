@@ -273,7 +273,8 @@ def write_minari(
     from minari.dataset.minari_dataset import MinariDataset
     from minari.dataset.minari_storage import MinariStorage
 
-    path = Path(path)
+    # Absolute: Minari's size count joins already-joined paths, which breaks on relative ones.
+    path = Path(path).absolute()
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
