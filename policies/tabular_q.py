@@ -22,7 +22,6 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
-from sb3_slamirl.policies.policies import TabularPolicy
 from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
@@ -31,6 +30,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_slamirl.features import FEATURE_NAMES, expert_reward_from_features
 from sb3_slamirl.io import atomic_path
+from sb3_slamirl.policies.policies import TabularPolicy
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
 

@@ -176,6 +176,8 @@ def measure(model: Any, config: dict[str, Any], maps: list[str], n_episodes: int
         try:
             for e in episodes:
                 parts.append(feature_expectations(env, model, n_episodes=1, gamma=gamma, seed=seed + e))
+                end = "SLAM failure" if parts[-1].terminated[0] else "time limit"
+                print(f"  {type(model).__name__} seed {seed + e} on {map_name}: {parts[-1].lengths[0]} steps ({end})")
                 episode_maps.append(map_name)
                 episode_seeds.append(seed + e)
         finally:
@@ -211,6 +213,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--episodes", type=int, default=20, help="episodes measuring mu_E (0: skip)")
     parser.add_argument("--maps", nargs="+", default=None, help="maps of the mu_E episodes (default: the data's)")
+    parser.add_argument(
+        "--max-steps", type=int, default=None, help="time limit of the mu_E episodes (default: the data's)"
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the model and of episode 0 of mu_E")
     parser.add_argument("--compare-random", action="store_true", help="also run a random policy on the same seeds")
 
@@ -225,6 +230,8 @@ def run(args: argparse.Namespace) -> int:
     config_path = dataset_dir.parent / "config.json"
     config = read_json(config_path, "collection config") if config_path.is_file() else {}
     maps = args.maps or config.get("maps") or sorted(set(data.episode_maps.tolist()))
+    if args.max_steps is not None:
+        config = {**config, "max_steps": args.max_steps}
     print(f"{len(data)} transitions in {data.n_episodes} episodes from {dataset_dir}")
 
     env = make_env(config, maps[0])

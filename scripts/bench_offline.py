@@ -24,10 +24,10 @@ import warnings
 
 import numpy as np
 import sklearn.linear_model  # noqa: F401  (imported up front: a one-off cost, not the learner's)
-from sb3_slamirl.envs import ActiveSlamEnv
-from sb3_slamirl.policies import TabularQ
 
+from sb3_slamirl.envs import ActiveSlamEnv
 from sb3_slamirl.features import expert_reward_from_features
+from sb3_slamirl.policies import TabularQ
 
 
 def synthetic_transitions(n: int, seed: int) -> dict[str, np.ndarray]:

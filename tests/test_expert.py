@@ -8,11 +8,11 @@ import warnings
 
 import numpy as np
 import pytest
-from sb3_slamirl.policies import TabularQ
 
 from sb3_slamirl import expert
 from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
+from sb3_slamirl.policies import TabularQ
 
 CONFIG = CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
 

@@ -6,12 +6,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium import spaces
-from sb3_slamirl.policies import TabularPolicy, TabularQ
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 import sb3_slamirl
+from sb3_slamirl.policies import TabularPolicy, TabularQ
 
 GAMMA = 0.9
 
@@ -171,3 +171,13 @@ def test_bad_inputs_raise_clear_errors(tmp_path):
         TabularQ.load(tmp_path / "corrupt.zip")
     with pytest.raises(ValueError, match="Discrete observation space"):
         TabularQ("TabularPolicy", gym.make("CartPole-v1"))
+
+
+def test_episode_statistics_reach_the_sb3_logger(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    model = TabularQ("TabularPolicy", make_env(), exploration_rate=0.3, seed=0)
+    model.set_logger(configure(str(tmp_path), ["csv"]))
+    model.learn(300, log_interval=1)
+    header = (tmp_path / "progress.csv").read_text().splitlines()[0].split(",")
+    assert {"rollout/ep_rew_mean", "rollout/ep_len_mean", "time/fps", "time/episodes"} <= set(header)
