@@ -18,8 +18,8 @@ import time
 
 import cv2
 import numpy as np
-from sb3_slamirl.envs.world import CameraWorld
 
+from sb3_slamirl.envs.world import CameraWorld
 from sb3_slamirl.slam import MonocularTracker, TrackerConfig, TrackingState
 from sb3_slamirl.slam.evaluation import trajectory_errors
 

@@ -45,6 +45,15 @@ def _motion(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
+def _different_motion(
+    T_a: np.ndarray, T_b: np.ndarray, max_rotation_deg: float = 5.0, max_direction_deg: float = 25.0
+) -> bool:
+    """Whether two unit-baseline motions differ in rotation or in the direction of translation."""
+    dR = cv2.Rodrigues(np.ascontiguousarray(T_a[:3, :3] @ T_b[:3, :3].T))[0]
+    cos_t = float(np.clip(T_a[:3, 3] @ T_b[:3, 3], -1.0, 1.0))
+    return bool(np.degrees(np.linalg.norm(dR)) > max_rotation_deg or np.degrees(np.arccos(cos_t)) > max_direction_deg)
+
+
 def epipolar_score(F: np.ndarray, uv1: np.ndarray, uv2: np.ndarray, sigma: float) -> float:
     """ORB-SLAM's support score of a fundamental matrix: symmetric epipolar errors, χ² gated and summed.
 
@@ -147,24 +156,27 @@ def initialize_two_view(
         return None
     use_h = score_h / (score_h + score_e) > 0.45
     model = "homography" if use_h else "essential"
-    scored = []
-    for T, inl in homography if use_h else essential:
-        if np.linalg.norm(T[:3, 3]) < 1e-9:
-            continue
-        T = T.copy()
-        T[:3, 3] /= np.linalg.norm(T[:3, 3])
-        pts, ok = triangulate(K, np.eye(4), T, p1, p2, max_reproj_px, min_parallax_deg)
-        ok &= inl
-        scored.append((int(ok.sum()), T, pts, ok))
-    if not scored:
+    scored = []  # (good points, is a homography hypothesis, T_cw, points, mask) for every motion hypothesis
+    for from_h, hypotheses in ((True, homography), (False, essential)):
+        for T, inl in hypotheses:
+            if np.linalg.norm(T[:3, 3]) < 1e-9:
+                continue
+            T = T.copy()
+            T[:3, 3] /= np.linalg.norm(T[:3, 3])
+            pts, ok = triangulate(K, np.eye(4), T, p1, p2, max_reproj_px, min_parallax_deg)
+            ok &= inl
+            scored.append((int(ok.sum()), from_h, T, pts, ok))
+    best = max((s for s in scored if s[1] == use_h), key=lambda s: s[0], default=None)
+    if best is None or best[0] < min_points:
         return None
-    scored.sort(key=lambda s: s[0], reverse=True)
-    n_good, T, pts, ok = scored[0]
-    if n_good < min_points:
-        return None
-    # a homography decomposes into several motions; refuse when another explains almost as many points
-    if len(scored) > 1 and scored[1][0] > 0.75 * n_good:
-        return None
+    n_good, _, T, pts, ok = best
+    # Refuse an ambiguous pair: a clearly different homography decomposition that explains almost as many
+    # points. That covers ORB-SLAM's check among decompositions, and near-planar views (a wall and the
+    # floor) where the essential matrix settles on the wrong twin motion, which still passes the
+    # triangulation checks. More motion will tell them apart.
+    for n_other, from_h, T_other, _, _ in scored:
+        if from_h and n_other > 0.75 * n_good and _different_motion(T, T_other):
+            return None
     c2 = invert_pose(T)[:3, 3]
     parallax = np.degrees(np.arccos(np.clip(parallax_cos(pts[ok], np.zeros(3), c2), -1.0, 1.0)))
     median_parallax = float(np.median(parallax))
