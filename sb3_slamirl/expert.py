@@ -2,7 +2,11 @@
 
 The expert is ``TabularQ`` learnt by :meth:`~sb3_slamirl.policies.TabularQ.learn_offline` from the
 transitions of ``slamirl collect`` with the hand-crafted reward (Algorithm 2), exactly as every
-IRL policy is learnt from the same data with ``w · φ``. Its feature expectations μ_E are then
+IRL policy is learnt from the same data with ``w · φ``. Every step of that reward is negative, so
+with failure as the end of the return a learner prefers to fail early; by default
+(``--failure absorbing``) failure leads instead to an absorbing state that keeps paying a failed,
+motionless step's reward, which is worse than any surviving step (docs/learners.md). Its feature
+expectations μ_E are then
 measured with the tracker in the loop, ε-greedy with 95 % exploitation, over episodes that cycle
 through the collection's maps (``sb3_slamirl.irl.feature_expectations``, variable horizon).
 
@@ -203,7 +207,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--failure",
         choices=("terminal", "absorbing"),
-        default="terminal",
+        default="absorbing",
         help="SLAM failure ends the return, or leads to an absorbing failed state (tabular)",
     )
     parser.add_argument("--dqn-gradient-steps", type=int, default=10_000, help="offline gradient steps (dqn)")
