@@ -81,8 +81,12 @@ _ENV_KWARGS: dict[str, Any] = {}
 
 
 def _init_worker(env_kwargs: dict[str, Any]) -> None:
-    _ENV_KWARGS.clear()
-    _ENV_KWARGS.update(env_kwargs)
+    if env_kwargs != _ENV_KWARGS:  # envs built with other settings must not be reused
+        for env in _ENVS.values():
+            env.close()
+        _ENVS.clear()
+        _ENV_KWARGS.clear()
+        _ENV_KWARGS.update(env_kwargs)
     # Workers share the machine's cores; each should not also spawn a thread per core.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import cv2
@@ -265,9 +269,9 @@ def collect(
 
     episodes = todo()
     in_flight: dict[Any, int] = {}
-    _init_worker(config.env_kwargs())
     try:
         if workers == 1:
+            _init_worker(config.env_kwargs())
             while contiguous_steps(lengths)[0] < n_transitions:
                 e = next(episodes)
                 record_result(*_record_chunk(e, config.seed + e, config.maps[e % len(config.maps)], str(chunk_dir)))
