@@ -19,6 +19,7 @@ import concurrent.futures as futures
 import multiprocessing
 import os
 import re
+import sys
 import time
 import warnings
 from dataclasses import dataclass
@@ -34,6 +35,14 @@ DEFAULT_MAPS: tuple[str, ...] = ("map1", "map2", "map3", "map4")
 """The four hand-made textured maps."""
 
 DEFAULT_OUT = Path("logs/data/random")
+
+
+class CollectionError(RuntimeError):
+    """The collection cannot make progress (e.g. the tracker never initialises)."""
+
+
+MAX_FAILED_RESETS = 20
+"""Consecutive resets without tracker initialisation after which collection gives up."""
 
 _CHUNK = re.compile(r"^ep_(\d{6})\.(npz|skip\.json)$")
 
@@ -244,6 +253,7 @@ def collect(
     start = time.perf_counter()
     recorded_now = 0
     skipped: list[str] = []
+    failed_resets = 0
     bar = _progress(progress_bar, n_transitions, min(resumed_steps, n_transitions))
 
     def todo():
@@ -260,11 +270,17 @@ def collect(
         return done + mean_len * len(in_flight) < n_transitions
 
     def record_result(episode: int, steps: int, error: str) -> None:
-        nonlocal recorded_now
+        nonlocal recorded_now, failed_resets
         lengths[episode] = steps
         recorded_now += steps
+        failed_resets = failed_resets + 1 if error else 0
         if error:
             skipped.append(f"episode {episode}: {error}")
+        if failed_resets >= MAX_FAILED_RESETS:
+            raise CollectionError(
+                f"the tracker failed to initialise in {failed_resets} episodes in a row (last: {error}); "
+                "try other --maps or image sizes"
+            )
         bar.update(max(0, min(contiguous_steps(lengths)[0], n_transitions) - bar.n))
 
     episodes = todo()
@@ -394,7 +410,11 @@ def run(args: argparse.Namespace) -> int:
         frames_per_step=args.frames_per_step,
         actuation_noise=args.actuation_noise,
     )
-    summary = collect(args.out, args.n_transitions, config, args.workers, progress_bar=not args.no_progress)
+    try:
+        summary = collect(args.out, args.n_transitions, config, args.workers, progress_bar=not args.no_progress)
+    except CollectionError as err:
+        print(f"slamirl collect: {err}; what was recorded is kept in {args.out / 'chunks'}", file=sys.stderr)
+        return 1
     rate = summary["transitions_per_second"]
     print(
         f"{summary['transitions']} transitions in {summary['episodes']} episodes "
