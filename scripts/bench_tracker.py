@@ -7,7 +7,8 @@ alike. Accuracy is the ATE of the tracker's trajectory after Sim(3) alignment (e
 ground-truth path length.
 
     python scripts/bench_tracker.py                 # 320x240, 1000 features, slow motion on map1
-    python scripts/bench_tracker.py --step 0.2 --turn-deg 5.4 --frames 40 --start 1 6.3 0  # the env's pace
+    python scripts/bench_tracker.py --step 0.2 --turn-deg 5.4 --frames 50 --straight 10 --start 0.5 6.3 0
+                                                    # the env's pace, after a straight initialisation glide
 """
 
 from __future__ import annotations
@@ -24,13 +25,17 @@ from sb3_slamirl.slam import MonocularTracker, TrackerConfig, TrackingState
 from sb3_slamirl.slam.evaluation import trajectory_errors
 
 
-def robot_path(start: tuple[float, float, float], n: int, step: float, turn_deg: float, period: int = 40) -> list:
-    """Forward motion from ``start`` with a heading that swings sinusoidally about the start heading.
+def robot_path(
+    start: tuple[float, float, float], n: int, step: float, turn_deg: float, straight: int = 0, period: int = 40
+) -> list:
+    """Forward motion from ``start``: ``straight`` frames straight ahead, then a heading that swings
+    sinusoidally about the start heading.
 
     :param start: ``(x, y, yaw)`` of the first frame.
     :param n: number of frames.
     :param step: distance travelled per frame, metres.
     :param turn_deg: largest heading change between two frames, degrees.
+    :param straight: frames driven straight first, like the env's initialisation glide.
     :param period: period of the swing, frames.
     :return: ``(x, y, yaw)`` of every frame.
     """
@@ -38,7 +43,7 @@ def robot_path(start: tuple[float, float, float], n: int, step: float, turn_deg:
     amplitude = math.radians(turn_deg) * period / (2 * math.pi)
     poses = []
     for i in range(n):
-        yaw = yaw0 + amplitude * math.sin(2 * math.pi * i / period)
+        yaw = yaw0 + amplitude * math.sin(2 * math.pi * max(i - straight, 0) / period)
         poses.append((x, y, yaw))
         x += step * math.cos(yaw)
         y += step * math.sin(yaw)
@@ -67,6 +72,7 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=70)
     parser.add_argument("--step", type=float, default=0.1, help="metres per frame")
     parser.add_argument("--turn-deg", type=float, default=1.0, help="largest heading change per frame")
+    parser.add_argument("--straight", type=int, default=0, help="frames driven straight before swinging")
     parser.add_argument("--width", type=int, default=320)
     parser.add_argument("--height", type=int, default=240)
     parser.add_argument("--features", type=int, default=1000)
@@ -77,7 +83,7 @@ def main() -> None:
     cv2.setNumThreads(args.threads)
 
     with CameraWorld(args.map, args.width, args.height) as world:
-        poses = robot_path(tuple(args.start), args.frames, args.step, args.turn_deg)
+        poses = robot_path(tuple(args.start), args.frames, args.step, args.turn_deg, args.straight)
         frames = [world.render(*p) for p in poses]
         K = world.camera_matrix
         gt = np.stack([world.camera_pose(*p) for p in poses])

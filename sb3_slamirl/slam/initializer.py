@@ -100,6 +100,7 @@ def initialize_two_view(
     min_parallax_deg: float = 1.0,
     min_median_parallax_deg: float = 1.0,
     max_reproj_px: float = 2.0,
+    ambiguity_ratio: float = 0.75,
     seed: int = 0,
 ) -> TwoViewResult | None:
     """Relative pose and initial map from matched pixels of two views.
@@ -113,6 +114,7 @@ def initialize_two_view(
     :param min_median_parallax_deg: smallest median parallax of the kept points accepted; a longer baseline
         gives a better first map and less scale drift later.
     :param max_reproj_px: RANSAC and triangulation reprojection threshold, pixels.
+    :param ambiguity_ratio: refuse when a clearly different motion has this fraction of the winner's points.
     :param seed: seed of OpenCV's RNG, set before each RANSAC.
     :return: the initialisation, or None when the pair is degenerate or fails a gate.
     """
@@ -156,27 +158,32 @@ def initialize_two_view(
         return None
     use_h = score_h / (score_h + score_e) > 0.45
     model = "homography" if use_h else "essential"
-    scored = []  # (good points, is a homography hypothesis, T_cw, points, mask) for every motion hypothesis
+    # Hypotheses are ranked by the points they put in front of both cameras within the reprojection
+    # threshold, parallax aside (as ORB-SLAM does): requiring parallax would favour a wrong sideways motion,
+    # which manufactures parallax, over the true forward one.
+    scored = []  # (supported points, is a homography hypothesis, T_cw, points, mask)
     for from_h, hypotheses in ((True, homography), (False, essential)):
         for T, inl in hypotheses:
             if np.linalg.norm(T[:3, 3]) < 1e-9:
                 continue
             T = T.copy()
             T[:3, 3] /= np.linalg.norm(T[:3, 3])
-            pts, ok = triangulate(K, np.eye(4), T, p1, p2, max_reproj_px, min_parallax_deg)
+            pts, ok = triangulate(K, np.eye(4), T, p1, p2, max_reproj_px, min_parallax_deg=0.0)
             ok &= inl
             scored.append((int(ok.sum()), from_h, T, pts, ok))
     best = max((s for s in scored if s[1] == use_h), key=lambda s: s[0], default=None)
-    if best is None or best[0] < min_points:
+    if best is None:
         return None
     n_good, _, T, pts, ok = best
-    # Refuse an ambiguous pair: a clearly different homography decomposition that explains almost as many
-    # points. That covers ORB-SLAM's check among decompositions, and near-planar views (a wall and the
-    # floor) where the essential matrix settles on the wrong twin motion, which still passes the
-    # triangulation checks. More motion will tell them apart.
-    for n_other, from_h, T_other, _, _ in scored:
-        if from_h and n_other > 0.75 * n_good and _different_motion(T, T_other):
+    # Refuse an ambiguous pair: a clearly different motion, from either model, that explains almost as many
+    # points. Near-planar views (a wall and the floor) and short baselines yield such twins; more motion, or
+    # points off the plane, tell them apart.
+    for n_other, _, T_other, _, _ in scored:
+        if n_other > ambiguity_ratio * n_good and _different_motion(T, T_other):
             return None
+    ok &= parallax_cos(pts, np.zeros(3), invert_pose(T)[:3, 3]) < np.cos(np.radians(min_parallax_deg))
+    if ok.sum() < min_points:
+        return None
     c2 = invert_pose(T)[:3, 3]
     parallax = np.degrees(np.arccos(np.clip(parallax_cos(pts[ok], np.zeros(3), c2), -1.0, 1.0)))
     median_parallax = float(np.median(parallax))
