@@ -1,9 +1,10 @@
 """Two-view map initialisation from the essential matrix or, for planar scenes like floors, a homography.
 
-Both models are fitted with RANSAC and every motion hypothesis they yield is triangulated; the hypothesis with
-the most points in front of both cameras, with low reprojection error and enough parallax, wins. The gates
-(matches, triangulated points, parallax, a clear winner among homography decompositions) refuse to start a map
-from a pure rotation or a too-short baseline, where depth is unobservable.
+Both models are fitted with USAC; ORB-SLAM's score ratio picks one, and every motion hypothesis either yields is
+triangulated. The chosen model's hypothesis with the most points in front of both cameras within the
+reprojection threshold wins. The gates (matches, triangulated points with parallax, median parallax, no clearly
+different motion with nearly as much support) refuse to start a map from a pure rotation, a too-short baseline
+or an ambiguous near-planar view.
 """
 
 from __future__ import annotations

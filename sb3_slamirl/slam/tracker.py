@@ -492,7 +492,7 @@ class MonocularTracker:
         created = 0
         kf = self._add_keyframe(T_cw, uv, desc, colors)
         kf.point_ids = point_ids
-        self._refine_points(kf, tracked)
+        self._refine_points(kf)
         for nb in neighbours:
             free_new = np.flatnonzero(kf.point_ids < 0)
             free_nb = np.flatnonzero(self.points.index_of(nb.point_ids) < 0)
@@ -525,15 +525,14 @@ class MonocularTracker:
             self._T_cw = self.keyframes[-1].T_cw.copy()
         return created
 
-    def _refine_points(self, kf: Keyframe, tracked: np.ndarray) -> None:
+    def _refine_points(self, kf: Keyframe) -> None:
         """Re-triangulate the points a new keyframe observes from all their keyframe observations.
 
         Two-view depths from short baselines are poor; the least-squares point over every keyframe that saw it
         improves as the baseline grows, at the cost of one 4×4 eigen-decomposition per point.
         """
         p = self.points
-        obs = kf.point_ids >= 0
-        kp = np.flatnonzero(obs)
+        kp = np.flatnonzero(kf.point_ids >= 0)
         idx = p.index_of(kf.point_ids[kp])
         kp, idx = kp[idx >= 0], idx[idx >= 0]
         p.normal_eq[idx] += dlt_normal_equations(self.K, kf.T_cw, kf.uv[kp], p.xyz[idx])
