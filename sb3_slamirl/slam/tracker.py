@@ -89,7 +89,7 @@ class TrackerConfig:
     edge_threshold: int = 19
     init_min_matches: int = 100
     init_min_points: int = 50
-    init_min_parallax_deg: float = 3.0
+    init_min_parallax_deg: float = 2.0
     init_window: float = 0.15
     track_window: float = 0.05
     wide_window: float = 0.2
