@@ -70,3 +70,18 @@ def test_expert_command_writes_model_and_mu(collection, tmp_path):
     assert len(mu["mu"]) == 5 and mu["seeds"] == [3] and mu["maps"] == ["map1"]
     assert json.loads((tmp_path / "offline_report.json").read_text())["n_transitions"] == 12
     np.testing.assert_array_equal(TabularQ.load(tmp_path / "expert.zip").q_table.shape, (20, 40))
+
+
+def test_dqn_option_learns_from_the_logged_buffer(collection):
+    out, *_ = collection
+    data = load_transitions(out / "dataset")
+    env = expert.make_env(CONFIG.to_dict(), "map1")
+    try:
+        model = expert.learn_dqn_expert(
+            data, env, 0.9, gradient_steps=40, online_steps=0, exploration_rate=0.05, seed=0
+        )
+        assert model.replay_buffer.size() == 12 and model.exploration_rate == 0.05
+        action, _ = model.predict(data.observations[0], deterministic=True)
+        assert env.action_space.contains(int(action))
+    finally:
+        env.close()
