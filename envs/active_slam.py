@@ -15,12 +15,12 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+
 from sb3_slamirl.envs.actions import N_ACTIONS, decode_action, encode_action
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.maps import MAP_NAMES, make_map
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
 from sb3_slamirl.envs.world import CameraWorld
-
 from sb3_slamirl.features import FEATURE_NAMES, FOV_CAP, expert_reward, step_features
 from sb3_slamirl.slam import MonocularTracker, TrackingResult, TrackingState
 
@@ -44,6 +44,9 @@ OBSERVATION_NAMES: tuple[str, ...] = (
 
 _INIT_STEP_M = 0.05
 """Translation per frame of the careful initialisation motion."""
+
+_INIT_RANGE_M = 1.5
+"""The initialisation glide stays within this distance of the start."""
 
 _COLLISION_CHECK_M = 0.05
 """Spacing of the occupancy checks along a motion."""
@@ -285,10 +288,11 @@ class ActiveSlamEnv(gym.Env):
                 return np.array([x, y, yaw])
 
     def _initialise_tracker(self) -> bool:
-        """Track a careful forward (or, at a wall, backward) glide until the tracker has been OK for
+        """Track a careful straight glide, shuttling forward and back, until the tracker has been OK for
         ``init_settle_frames`` frames, so the episode starts from a map of several keyframes."""
         self.tracker.reset()
         self._track_frame()
+        start = self._pose.copy()
         direction, ok_frames = 1, 0
         for _ in range(self.init_max_frames):
             ok_frames = ok_frames + 1 if self._result.state == TrackingState.OK else 0
@@ -298,10 +302,12 @@ class ActiveSlamEnv(gym.Env):
                 # A map lost while settling is useless: start the initialisation over.
                 self.tracker.reset()
             reach, _ = self._free_fraction(direction, _INIT_STEP_M, 0.0)
-            if reach < 1.0:
+            ahead = _arc_pose(self._pose, direction, _INIT_STEP_M, 0.0, 1.0)
+            # Shuttle within _INIT_RANGE_M of the start: the view stays the one the start was chosen for.
+            if reach < 1.0 or math.dist(ahead[:2], start[:2]) > _INIT_RANGE_M:
                 direction = -direction
                 continue
-            self._pose = _arc_pose(self._pose, direction, _INIT_STEP_M, 0.0, 1.0)
+            self._pose = ahead
             self._track_frame()
         return self._result.state == TrackingState.OK
 

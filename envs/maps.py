@@ -21,6 +21,7 @@ import math
 from collections import deque
 
 import numpy as np
+
 from sb3_slamirl.envs.map_spec import FloorPatch, MapSpec, Wall
 
 MAP_NAMES: tuple[str, ...] = ("map1", "map2", "map3", "map4", "random", "textureless")
@@ -175,67 +176,73 @@ def _textureless() -> MapSpec:
 def _random_map(seed: int) -> MapSpec:
     """A rectangular hall with axis-aligned interior walls; start and goal in one connected free region."""
     rng = np.random.default_rng(seed)
-    xmax, ymax = float(rng.integers(10, 17)), float(rng.integers(8, 14))
-    textures = list(rng.permutation(_TEXTURED))
-    walls: list[Wall] = []
+    # Redraw the layout in the rare case no textured wall has room in front of it for the start.
+    while True:
+        xmax, ymax = float(rng.integers(10, 17)), float(rng.integers(8, 14))
+        textures = list(rng.permutation(_TEXTURED))
+        walls: list[Wall] = []
 
-    def texture() -> str:
-        # Mostly textured, each texture at most once while any remain; some plain stretches.
-        if rng.random() < 0.3 or not textures:
-            return str(rng.choice(_PLAIN_WALLS))
-        return str(textures.pop())
+        def texture(pool: list[str] = textures) -> str:
+            # Mostly textured, each texture at most once while any remain; some plain stretches.
+            if rng.random() < 0.3 or not pool:
+                return str(rng.choice(_PLAIN_WALLS))
+            return str(pool.pop())
 
-    corners = [(0.0, 0.0), (xmax, 0.0), (xmax, ymax), (0.0, ymax)]
-    for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
-        length = math.hypot(x1 - x0, y1 - y0)
-        cuts = np.sort(rng.uniform(0, length, size=max(1, int(length // 4))))
-        points = [0.0, *cuts.tolist(), length]
-        for s0, s1 in itertools.pairwise(points):
-            if s1 - s0 > 1e-6:
-                a, b = s0 / length, s1 / length
-                walls.append(
-                    _w(x0 + a * (x1 - x0), y0 + a * (y1 - y0), x0 + b * (x1 - x0), y0 + b * (y1 - y0), texture())
-                )
-    for _ in range(int(rng.integers(2, 5))):
-        length = float(rng.uniform(2.0, 5.0))
-        x, y = float(rng.uniform(2.0, xmax - 2.0)), float(rng.uniform(2.0, ymax - 2.0))
-        if rng.random() < 0.5:
-            walls.append(_w(x, y, min(x + length, xmax - 1.5), y, texture()))
-        else:
-            walls.append(_w(x, y, x, min(y + length, ymax - 1.5), texture()))
-    floor = "checker0" if rng.random() < 0.5 else "plain_floor"
-    patches = [] if floor == "checker0" else [FloorPatch((0.0, xmax / 2, 0.0, ymax), "checker1")]
-    spec = MapSpec(
-        name="random", walls=walls, bounds=(0.0, xmax, 0.0, ymax), floor_texture=floor, floor_patches=patches
-    )
-    start, goal = _far_free_pair(spec, rng)
-    # Face the midpoint of a textured wall 2 to 8 m away, so a tracker can initialise at the start.
-    targets = [
-        ((w.start[0] + w.end[0]) / 2, (w.start[1] + w.end[1]) / 2)
-        for w in walls
-        if w.texture in _TEXTURED
-        and 2.0 <= math.dist(start, ((w.start[0] + w.end[0]) / 2, (w.start[1] + w.end[1]) / 2)) <= 8.0
-    ]
-    tx, ty = targets[rng.integers(len(targets))] if targets else (xmax / 2, ymax / 2)
-    spec.starts["S"] = (*start, math.atan2(ty - start[1], tx - start[0]))
-    spec.goals["G"] = goal
+        corners = [(0.0, 0.0), (xmax, 0.0), (xmax, ymax), (0.0, ymax)]
+        for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
+            length = math.hypot(x1 - x0, y1 - y0)
+            cuts = np.sort(rng.uniform(0, length, size=max(1, int(length // 4))))
+            points = [0.0, *cuts.tolist(), length]
+            for s0, s1 in itertools.pairwise(points):
+                if s1 - s0 > 1e-6:
+                    a, b = s0 / length, s1 / length
+                    walls.append(
+                        _w(x0 + a * (x1 - x0), y0 + a * (y1 - y0), x0 + b * (x1 - x0), y0 + b * (y1 - y0), texture())
+                    )
+        for _ in range(int(rng.integers(2, 5))):
+            length = float(rng.uniform(2.0, 5.0))
+            x, y = float(rng.uniform(2.0, xmax - 2.0)), float(rng.uniform(2.0, ymax - 2.0))
+            if rng.random() < 0.5:
+                walls.append(_w(x, y, min(x + length, xmax - 1.5), y, texture()))
+            else:
+                walls.append(_w(x, y, x, min(y + length, ymax - 1.5), texture()))
+        floor = "checker0" if rng.random() < 0.5 else "plain_floor"
+        patches = [] if floor == "checker0" else [FloorPatch((0.0, xmax / 2, 0.0, ymax), "checker1")]
+        spec = MapSpec(
+            name="random", walls=walls, bounds=(0.0, xmax, 0.0, ymax), floor_texture=floor, floor_patches=patches
+        )
+        start = _start_facing_texture(spec, rng)
+        if start is not None:
+            break
+    spec.starts["S"] = start
+    spec.goals["G"] = _farthest_reachable(spec, start[0], start[1])
     return spec
 
 
-def _far_free_pair(spec: MapSpec, rng: np.random.Generator) -> tuple[tuple[float, float], tuple[float, float]]:
-    """A random free cell with a metre of clearance, and the reachable free cell farthest from it."""
+def _start_facing_texture(spec: MapSpec, rng: np.random.Generator) -> tuple[float, float, float] | None:
+    """A pose 3 m in front of a textured wall, facing it with nothing in between, so a tracker can
+    initialise there (it then glides towards the wall); None when no wall qualifies."""
+    candidates = []
+    for wall in spec.walls:
+        a, b = np.asarray(wall.start), np.asarray(wall.end)
+        length = float(np.linalg.norm(b - a))
+        if wall.texture not in _TEXTURED or length < 2.0:
+            continue
+        mid, normal = (a + b) / 2, np.array([a[1] - b[1], b[0] - a[0]]) / length
+        for side in (1.0, -1.0):
+            ray = [mid + side * normal * d for d in np.arange(0.4, 4.01, 0.2)]
+            if all(spec.is_free(*p) for p in ray):
+                x, y = mid + side * normal * 3.0
+                candidates.append((float(x), float(y), math.atan2(-side * normal[1], -side * normal[0])))
+    return candidates[rng.integers(len(candidates))] if candidates else None
+
+
+def _farthest_reachable(spec: MapSpec, x: float, y: float) -> tuple[float, float]:
+    """The free cell farthest (in 4-connected grid steps) from ``(x, y)`` within its free region."""
     assert spec.occupancy is not None
     free = ~spec.occupancy
-    clearance = round(1.0 / spec.resolution)
     rows, cols = free.shape
-    roomy = np.argwhere(free)
-    roomy = roomy[
-        [
-            free[max(r - clearance, 0) : r + clearance + 1, max(c - clearance, 0) : c + clearance + 1].all()
-            for r, c in roomy
-        ]
-    ]
-    r0, c0 = roomy[rng.integers(len(roomy))]
+    r0, c0 = spec.world_to_cell(x, y)
     dist = np.full(free.shape, -1, dtype=int)
     dist[r0, c0] = 0
     queue = deque([(r0, c0)])
@@ -247,7 +254,7 @@ def _far_free_pair(spec: MapSpec, rng: np.random.Generator) -> tuple[tuple[float
                 dist[rr, cc] = dist[r, c] + 1
                 queue.append((rr, cc))
     r1, c1 = np.unravel_index(np.argmax(dist), dist.shape)
-    return spec.cell_to_world(int(r0), int(c0)), spec.cell_to_world(int(r1), int(c1))
+    return spec.cell_to_world(int(r1), int(c1))
 
 
 def make_map(name: str, seed: int = 0) -> MapSpec:

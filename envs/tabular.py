@@ -18,8 +18,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from sb3_slamirl.envs.actions import N_ACTIONS, N_TURNS, TURNS_DEG
 
+from sb3_slamirl.envs.actions import N_ACTIONS, N_TURNS, TURNS_DEG
 from sb3_slamirl.features import DELTA_THETA_RANGE_DEG, FOV_CAP
 
 N_STATE_BINS = 20

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 import pybullet
+
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.textures import TEXTURES, texture_path
 

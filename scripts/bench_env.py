@@ -22,8 +22,9 @@ from typing import Any
 
 import cv2
 import numpy as np
-from sb3_slamirl.envs import ActiveSlamEnv, encode_action
 from stable_baselines3.common.vec_env import SubprocVecEnv
+
+from sb3_slamirl.envs import ActiveSlamEnv, encode_action
 
 CAREFUL_TURNS_DEG = (-3.0, -1.5, 0.0, 1.5, 3.0)
 """Gentle turns, so tracking survives and resets stay rare."""
@@ -88,7 +89,8 @@ def steps_to_lost(env_kwargs: dict[str, Any], policy: str, episodes: int, max_st
     """Steps of each episode until LOST (``max_steps`` when it survived, i.e. was truncated).
 
     :param env_kwargs: ActiveSlamEnv keyword arguments.
-    :param policy: ``"random"`` (uniform over the 74 actions) or ``"careful"`` (:func:`careful_action`).
+    :param policy: ``"random"`` (uniform over the 74 actions) or ``"careful"`` (forward, turns of at most 3°;
+        pass a short ``step_length`` in ``env_kwargs`` for slow motion).
     :param episodes: episodes to run, seeds ``seed, seed + 1, ...``.
     :param max_steps: step cap of an episode.
     :param seed: first seed.
@@ -98,12 +100,16 @@ def steps_to_lost(env_kwargs: dict[str, Any], policy: str, episodes: int, max_st
     for episode in range(episodes):
         env.reset(seed=seed + episode)
         rng = np.random.default_rng(seed + episode)
-        for step in range(max_steps):
-            action = int(rng.integers(74)) if policy == "random" else careful_action(rng, step)
+        steps, done = 0, False
+        while steps < max_steps and not done:
+            if policy == "random":
+                action = int(rng.integers(74))
+            else:
+                action = encode_action(1, float(rng.choice(CAREFUL_TURNS_DEG)))
             _, _, terminated, truncated, _ = env.step(action)
-            if terminated or truncated:
-                break
-        lengths.append(step + 1)
+            steps += 1
+            done = terminated or truncated
+        lengths.append(steps)
     env.close()
     return lengths
 
@@ -147,9 +153,10 @@ def main() -> None:
         type=int,
         default=0,
         metavar="EPISODES",
-        help="instead: median steps to LOST of a random and a careful policy on map1, map3 and map4",
+        help="instead: median steps to LOST of random 1 m steps and slow careful steps on map1, map3 and map4",
     )
     parser.add_argument("--max-steps", type=int, default=50, help="step cap of the --survival episodes")
+    parser.add_argument("--careful-step", type=float, default=0.25, help="step length of the careful policy, m")
     args = parser.parse_args()
     cv2.setNumThreads(1)
     env_kwargs = {
@@ -162,6 +169,8 @@ def main() -> None:
         for map_name in ("map1", "map3", "map4"):
             for policy in ("random", "careful"):
                 kwargs = {**env_kwargs, "map_name": map_name}
+                if policy == "careful":
+                    kwargs["step_length"] = args.careful_step
                 lengths = steps_to_lost(kwargs, policy, args.survival, args.max_steps, args.seed)
                 survived = sum(n == args.max_steps for n in lengths)
                 print(

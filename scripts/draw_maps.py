@@ -13,6 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from matplotlib.patches import Rectangle
+
 from sb3_slamirl.envs import CameraWorld, make_map
 from sb3_slamirl.envs.textures import TEXTURES
 

@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.utils.env_checker import data_equivalence
-from sb3_slamirl.envs import ActiveSlamEnv, decode_action, encode_action
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import sb3_slamirl
 from sb3_slamirl import FEATURE_NAMES
+from sb3_slamirl.envs import ActiveSlamEnv, decode_action, encode_action
 from sb3_slamirl.recording import Recorder
 
-SMALL = {"width": 128, "height": 96, "frames_per_step": 2}
+SMALL = {"width": 160, "height": 120, "frames_per_step": 2}
 
 
 @pytest.mark.parametrize("map_name", ["map1", "map2", "map3", "map4", "random"])
@@ -28,7 +28,7 @@ def test_dict_observation_adds_the_image_and_passes_the_checkers():
     env = ActiveSlamEnv("map1", observation="dict", max_steps=5, **SMALL)
     sb3_check_env(env)
     obs, _ = env.reset(seed=0)
-    assert obs["image"].shape == (96, 128, 3) and obs["image"].dtype == np.uint8
+    assert obs["image"].shape == (120, 160, 3) and obs["image"].dtype == np.uint8
     assert np.array_equal(obs["image"], env.render())
     env.close()
 
@@ -97,7 +97,7 @@ def test_a_wall_stops_the_robot_short():
     "kwargs,match",
     [
         ({"map_name": "map9"}, r"map9.*valid choices.*map1"),
-        ({"width": 8}, r"impossible resolution 8x96.*\[32, 1920\]"),
+        ({"width": 8}, r"impossible resolution 8x120.*\[32, 1920\]"),
         ({"observation": "pixels"}, r"pixels.*vector.*dict"),
         ({"start": "nowhere"}, r"nowhere.*'S'"),
     ],

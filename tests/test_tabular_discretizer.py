@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+
 from sb3_slamirl.envs import ActiveSlamEnv, TableOneDiscretizer, TableOneWrapper, decode_action, encode_action
 
 D = TableOneDiscretizer()
@@ -39,7 +40,7 @@ def test_tabular_actions_outside_the_table_are_rejected(bad):
 
 
 def test_wrapper_exposes_table_one():
-    env = TableOneWrapper(ActiveSlamEnv("map1", width=128, height=96, frames_per_step=2))
+    env = TableOneWrapper(ActiveSlamEnv("map1", width=160, height=120, frames_per_step=2))
     assert env.observation_space.n == 20 and env.action_space.n == 40
     obs, _ = env.reset(seed=0)
     assert obs == 0

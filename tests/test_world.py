@@ -1,6 +1,7 @@
 import cv2
 import numpy as np
 import pytest
+
 from sb3_slamirl.envs.maps import MAP_NAMES, make_map
 from sb3_slamirl.envs.textures import TEXTURES, texture_path
 from sb3_slamirl.envs.world import FAR_M, CameraWorld
