@@ -1,0 +1,161 @@
+"""The reproduction report: Table 2, Fig. 3 and Table 3 from the artefacts of ``slamirl reproduce``."""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from scipy.stats import binomtest
+
+from sb3_slamirl.io import atomic_path, read_json
+
+if TYPE_CHECKING:
+    from sb3_slamirl.reproduce import Reproduction
+
+
+def wilson_interval(successes: int, runs: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a success rate, as fractions.
+
+    :param successes: successful runs.
+    :param runs: all runs (at least 1).
+    :param confidence: interval level.
+    """
+    if runs < 1 or not 0 <= successes <= runs:
+        raise ValueError(f"need 0 <= successes <= runs and runs >= 1, got successes={successes}, runs={runs}")
+    ci = binomtest(successes, runs).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def table3(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Success counts, rates and Wilson 95 % intervals per (map, planner), with the end reasons.
+
+    :param results: navigation results (``NavigationResult.to_dict()``).
+    """
+    from sb3_slamirl.reproduce import PAPER_TABLE3
+
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in results:
+        groups[(r["map_name"], r["planner"])].append(r)
+    rows = []
+    for (map_name, planner), runs in sorted(groups.items()):
+        k = sum(bool(r["success"]) for r in runs)
+        low, high = wilson_interval(k, len(runs))
+        reasons: dict[str, int] = defaultdict(int)
+        for r in runs:
+            reasons[r["reason"]] += 1
+        rows.append(
+            {
+                "map": map_name,
+                "planner": planner,
+                "runs": len(runs),
+                "success": k,
+                "failures": len(runs) - k,
+                "rate": k / len(runs),
+                "wilson95": (low, high),
+                "mean_steps": float(np.mean([r["steps"] for r in runs])),
+                "reasons": dict(reasons),
+                "paper_rate": PAPER_TABLE3.get((map_name, planner)),
+            }
+        )
+    return rows
+
+
+def table3_markdown(rows: list[dict[str, Any]]) -> str:
+    """Table 3 as Markdown, the paper's success % beside ours."""
+    lines = [
+        "| map | planner | runs | success | failures | success % | Wilson 95 % CI | paper % | mean steps | ended by |",
+        "| --- | --- | ---: | ---: | ---: | ---: | --- | ---: | ---: | --- |",
+    ]
+    for r in rows:
+        paper = "–" if r["paper_rate"] is None else f"{r['paper_rate']}"
+        reasons = ", ".join(f"{why}: {n}" for why, n in sorted(r["reasons"].items()))
+        lines.append(
+            f"| {r['map']} | {r['planner']} | {r['runs']} | {r['success']} | {r['failures']} | {100 * r['rate']:.0f} "
+            f"| [{100 * r['wilson95'][0]:.0f}, {100 * r['wilson95'][1]:.0f}] | {paper} | {r['mean_steps']:.1f} "
+            f"| {reasons} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def comparisons(rows: list[dict[str, Any]]) -> list[str]:
+    """Plain statements of where the SLAM-safe planners did and did not beat the regular one."""
+    by_map: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
+    for r in rows:
+        by_map[r["map"]][r["planner"]] = r
+    lines = []
+    for map_name, planners in sorted(by_map.items()):
+        regular = planners.get("regular")
+        for name in ("rl", "irl"):
+            safe = planners.get(name)
+            if regular is None or safe is None:
+                continue
+            diff = safe["rate"] - regular["rate"]
+            verdict = "beat" if diff > 0 else ("tied with" if diff == 0 else "did worse than")
+            lines.append(
+                f"- {map_name}: the {name.upper()} SLAM-safe planner {verdict} the regular planner "
+                f"({100 * safe['rate']:.0f} % vs {100 * regular['rate']:.0f} %)."
+            )
+    return lines
+
+
+def _relative(path: Path, start: Path) -> str:
+    return os.path.relpath(path, start)
+
+
+def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -> Path:
+    """Write ``report.md`` (and ``table3.json``) into the reproduction's folder; return the report's path."""
+    from sb3_slamirl.evaluation import markdown_table
+    from sb3_slamirl.io import write_json
+
+    out = reproduction.out
+    profile = reproduction.profile
+    table2 = (reproduction.irl_dir / "table2.md").read_text()
+    irl_summary = read_json(reproduction.irl_dir / "summary.json", "IRL summary")
+    survival = read_json(reproduction.eval_dir / "survival.json", "survival table")
+    rows = table3(navigation)
+    write_json(out / "table3.json", rows)
+    fig3 = reproduction.eval_dir / "fig3_steps_to_failure.png"
+    mode = "quick" if profile.nav_runs < 10 else "full"
+    lines = [
+        "# sb3-slamirl reproduction report",
+        "",
+        f"Profile: **{mode}** ({profile.n_transitions} logged transitions at {profile.width}×{profile.height}, "
+        f"{profile.nav_runs} navigation runs per map and planner). Every number below comes from the runs in "
+        f"this folder.",
+        "",
+        "Stages reused from earlier runs: " + (", ".join(reproduction.reused) if reproduction.reused else "none") + ".",
+        "",
+        "Wall time per stage (s): "
+        + ", ".join(f"{name} {seconds:.0f}" for name, seconds in reproduction.timings.items())
+        + ".",
+        "",
+        "## Table 2: learned reward weights",
+        "",
+        f"IRL stopped after {irl_summary['iterations']} iterations ({irl_summary['stop_reason']}); the weights "
+        f"of iteration {irl_summary['best_iteration']} were chosen (the paper chose by hand; it took 6 to 7 "
+        "iterations).",
+        "",
+        table2,
+        "## Fig. 3: steps to SLAM failure",
+        "",
+        f"![steps to SLAM failure]({_relative(fig3, out)})",
+        "",
+        markdown_table(survival["agents"]),
+        "The paper's Fig. 3 shows the IRL agent surviving longer than the RL expert.",
+        "",
+        "## Table 3: goal navigation",
+        "",
+        "Success: the true position ends within the goal radius before the tracker is LOST. The paper ran "
+        "10 runs per map and had no regular-planner row.",
+        "",
+        table3_markdown(rows),
+        *comparisons(rows),
+        "",
+    ]
+    path = out / "report.md"
+    with atomic_path(path) as tmp:
+        tmp.write_text("\n".join(lines))
+    return path

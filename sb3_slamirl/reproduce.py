@@ -1,0 +1,291 @@
+"""``slamirl reproduce``: the paper's whole pipeline in one command, and its report.
+
+Stages, each a ``slamirl`` subcommand run in-process with its outputs under ``--out``:
+
+1. ``collect``   random-policy transitions with the tracker in the loop (section 4.1);
+2. ``expert``    TabularQ offline with Algorithm 2's reward, and μ_E (section 3.3);
+3. ``irl``       max-margin IRL, Algorithm 1, and Table 2;
+4. ``evaluate``  steps to SLAM failure of the random, expert and IRL agents (Fig. 3);
+5. ``navigate``  goal navigation on four maps with the regular, RL and IRL planners (Table 3);
+6. the report, ``report.md``, with the paper's numbers side by side.
+
+A stage whose artefacts are present and readable is reused, not recomputed, and the report says so;
+navigation runs are reused one by one, so an interrupted reproduction continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from sb3_slamirl.io import read_json, write_json
+
+PLANNERS = ("regular", "rl", "irl")
+NAV_MAPS = ("map1", "map2", "map3", "map4")
+
+PAPER_TABLE3 = {  # success % over 10 runs (paper, Table 3); the paper has no regular-planner row
+    ("map1", "rl"): 90,
+    ("map1", "irl"): 100,
+    ("map2", "rl"): 80,
+    ("map2", "irl"): 90,
+    ("map3", "rl"): 80,
+    ("map3", "irl"): 70,
+    ("map4", "rl"): 60,
+    ("map4", "irl"): 80,
+}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """How much work each stage does.
+
+    :param n_transitions: logged transitions (the paper: about 13,500).
+    :param width: camera image width, pixels.
+    :param height: camera image height, pixels.
+    :param collect_maps: maps the transitions are logged on.
+    :param max_steps: episode step cap of the survival episodes.
+    :param expert_episodes: episodes measuring μ_E (the paper: 20).
+    :param irl_iterations: most IRL iterations.
+    :param irl_episodes: episodes per μ estimate (the paper: 20).
+    :param irl_eval_episodes: held-out episodes that choose the best IRL iteration.
+    :param eval_episodes: episodes per agent for Fig. 3.
+    :param nav_maps: maps of Table 3.
+    :param nav_runs: seeded runs per map and planner (the paper: 10).
+    """
+
+    n_transitions: int
+    width: int
+    height: int
+    collect_maps: tuple[str, ...]
+    max_steps: int
+    expert_episodes: int
+    irl_iterations: int
+    irl_episodes: int
+    irl_eval_episodes: int
+    eval_episodes: int
+    nav_maps: tuple[str, ...]
+    nav_runs: int
+
+
+FULL = Profile(
+    n_transitions=13_500,
+    width=320,
+    height=240,
+    collect_maps=NAV_MAPS,
+    max_steps=200,
+    expert_episodes=20,
+    irl_iterations=10,
+    irl_episodes=20,
+    irl_eval_episodes=10,
+    eval_episodes=20,
+    nav_maps=NAV_MAPS,
+    nav_runs=20,
+)
+QUICK = Profile(
+    n_transitions=800,
+    width=160,
+    height=120,
+    collect_maps=("map1", "map2"),
+    max_steps=60,
+    expert_episodes=4,
+    irl_iterations=3,
+    irl_episodes=4,
+    irl_eval_episodes=0,
+    eval_episodes=4,
+    nav_maps=NAV_MAPS,
+    nav_runs=1,
+)
+
+
+def run_subcommand(name: str, argv: list[str]) -> int:
+    """Run ``slamirl <name> <argv>`` in this process, exactly as the command line would."""
+    from sb3_slamirl.cli import COMMANDS
+
+    module = importlib.import_module(COMMANDS[name][0])
+    parser = argparse.ArgumentParser(prog=f"slamirl {name}")
+    module.add_arguments(parser)
+    code = int(module.run(parser.parse_args(argv)) or 0)
+    if code != 0:
+        raise RuntimeError(f"`slamirl {name} {' '.join(argv)}` failed with exit code {code}")
+    return code
+
+
+def _readable(*paths: Path) -> bool:
+    """True when every path exists and every JSON among them parses."""
+    for path in paths:
+        if not path.is_file():
+            return False
+        if path.suffix == ".json":
+            try:
+                read_json(path)
+            except ValueError:
+                return False
+    return True
+
+
+class Reproduction:
+    """The pipeline over one output folder.
+
+    :param out: output folder; every artefact and the report go here.
+    :param profile: the amount of work (:data:`FULL` or :data:`QUICK`).
+    :param workers: processes for the collection.
+    :param seed: base seed of every stage.
+    """
+
+    def __init__(self, out: Path, profile: Profile, workers: int = 1, seed: int = 0) -> None:
+        self.out = Path(out)
+        self.profile = profile
+        self.workers = workers
+        self.seed = seed
+        self.reused: list[str] = []
+        self.timings: dict[str, float] = {}
+
+    @property
+    def data_dir(self) -> Path:
+        return self.out / "data"
+
+    @property
+    def expert_dir(self) -> Path:
+        return self.out / "expert"
+
+    @property
+    def irl_dir(self) -> Path:
+        return self.out / "irl"
+
+    @property
+    def eval_dir(self) -> Path:
+        return self.out / "evaluate"
+
+    @property
+    def nav_dir(self) -> Path:
+        return self.out / "navigate"
+
+    def _stage(self, name: str, done: bool, argv: list[str]) -> None:
+        start = time.perf_counter()
+        if done:
+            self.reused.append(name)
+            print(f"[reproduce] {name}: artefacts present and readable, reused")
+        else:
+            print(f"[reproduce] {name}: slamirl {name} {' '.join(argv)}", flush=True)
+            run_subcommand(name, argv)
+        self.timings[name] = time.perf_counter() - start
+
+    def collect(self) -> None:
+        p = self.profile
+        summary = self.data_dir / "summary.json"
+        done = _readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
+        argv = ["--out", str(self.data_dir), "-n", str(p.n_transitions), "--maps", *p.collect_maps]
+        argv += ["--width", str(p.width), "--height", str(p.height), "--max-steps", str(p.max_steps)]
+        argv += ["--workers", str(self.workers), "--seed", str(self.seed)]
+        self._stage("collect", done, argv)
+
+    def expert(self) -> None:
+        done = _readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
+        argv = ["--data", str(self.data_dir), "--out", str(self.expert_dir), "--seed", str(self.seed)]
+        argv += ["--episodes", str(self.profile.expert_episodes)]
+        self._stage("expert", done, argv)
+
+    def irl(self) -> None:
+        p = self.profile
+        summary = self.irl_dir / "summary.json"
+        done = _readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
+        argv = ["--expert", str(self.expert_dir), "--data", str(self.data_dir), "--out", str(self.irl_dir)]
+        argv += ["--max-iterations", str(p.irl_iterations), "--episodes", str(p.irl_episodes)]
+        argv += ["--eval-episodes", str(p.irl_eval_episodes), "--seed", str(self.seed)]
+        if (self.irl_dir).is_dir() and any(self.irl_dir.iterdir()):
+            argv.append("--resume")
+        self._stage("irl", done, argv)
+
+    def evaluate(self) -> None:
+        done = _readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
+        argv = ["--episodes", str(self.profile.eval_episodes), "--data", str(self.data_dir)]
+        argv += ["--expert", str(self.expert_dir / "expert.zip"), "--irl", str(self._irl_model())]
+        argv += ["--out", str(self.eval_dir), "--max-steps", str(self.profile.max_steps)]
+        self._stage("evaluate", done, argv)
+
+    def _irl_model(self) -> Path:
+        return Path(read_json(self.irl_dir / "summary.json", "IRL summary")["best_model"])
+
+    def navigate(self) -> list[dict[str, Any]]:
+        """Every (map, planner, seed) run; a run whose JSON result exists is reused."""
+        from tqdm import tqdm
+
+        from sb3_slamirl.navigation.run import load_model, load_threshold, navigate
+
+        p = self.profile
+        start = time.perf_counter()
+        models = {"rl": load_model("rl", self.expert_dir / "expert.zip"), "irl": load_model("irl", self._irl_model())}
+        thresholds: dict[str, float] = {}
+        runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
+        results, n_reused = [], 0
+        for map_name, planner, seed in tqdm(runs, desc="navigate", unit="run"):
+            path = self.nav_dir / f"{map_name}_{planner}_seed{seed}.json"
+            if _readable(path):
+                results.append(read_json(path))
+                n_reused += 1
+                continue
+            if planner != "regular" and planner not in thresholds:
+                model = models[planner]
+                thresholds[planner] = load_threshold(model, model.discretizer, self.data_dir).threshold
+            result = navigate(
+                map_name,
+                planner,
+                seed=self.seed + seed,
+                model=models.get(planner),
+                threshold=thresholds.get(planner),
+                data_dir=self.data_dir,
+            ).to_dict()
+            write_json(path, result)
+            results.append(result)
+        if n_reused == len(runs):
+            self.reused.append("navigate")
+        elif n_reused:
+            self.reused.append(f"navigate ({n_reused} of {len(runs)} runs)")
+        self.timings["navigate"] = time.perf_counter() - start
+        return results
+
+    def run(self) -> Path:
+        """Run every stage and write ``report.md``; return its path."""
+        start = time.perf_counter()
+        self.out.mkdir(parents=True, exist_ok=True)
+        write_json(self.out / "profile.json", asdict(self.profile))
+        self.collect()
+        self.expert()
+        self.irl()
+        self.evaluate()
+        nav = self.navigate()
+        self.timings["total"] = time.perf_counter() - start
+        from sb3_slamirl.report import write_report
+
+        return write_report(self, nav)
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``slamirl reproduce``."""
+    parser.add_argument("--out", type=Path, default=Path("logs/reproduce"), help="output folder (resumed if present)")
+    parser.add_argument("--quick", action="store_true", help="a few-minute version: small images, few episodes")
+    parser.add_argument("--workers", type=int, default=2, help="processes for the collection")
+    parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
+    parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: profile's)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl reproduce``."""
+    profile = QUICK if args.quick else FULL
+    if args.nav_runs is not None:
+        if args.nav_runs < 1:
+            raise ValueError(f"--nav-runs must be at least 1, got {args.nav_runs}")
+        profile = Profile(**{**asdict(profile), "nav_runs": args.nav_runs})
+    saved = args.out / "profile.json"
+    if _readable(saved) and read_json(saved) != json.loads(json.dumps(asdict(profile))):
+        raise ValueError(
+            f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
+        )
+    report = Reproduction(args.out, profile, workers=args.workers, seed=args.seed).run()
+    print(f"report -> {report}")
+    return 0
