@@ -207,6 +207,7 @@ class ActiveSlamEnv(gym.Env):
             self._frame_index = 0
             self._step_index = 0
             self._pose = self._start_pose()
+            start = self._pose.copy()
             if self._initialise_tracker():
                 break
         else:
@@ -216,7 +217,12 @@ class ActiveSlamEnv(gym.Env):
                 f"last state {self._result.state.name}, {self._result.n_matches} matches. "
                 "Is the view textured (the 'textureless' map never initialises)?"
             )
-        self._odom = np.zeros(3)
+        # Odometry counts from the start pose, initialisation glide included, as wheel odometry would.
+        dx, dy = self._pose[:2] - start[:2]
+        c, s = math.cos(start[2]), math.sin(start[2])
+        self._odom = np.array(
+            [c * dx + s * dy, -s * dx + c * dy, math.remainder(self._pose[2] - start[2], 2 * math.pi)]
+        )
         self._ids_before = self._result.map_point_ids
         obs = self._observation(delta_fov=0, direction=0, turn_deg=0.0, distance=0.0, collision=False)
         return obs, self._pose_info()
