@@ -18,8 +18,8 @@ import warnings
 from pathlib import Path
 
 import numpy as np
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.io import read_json
 from sb3_slamirl.irl import (
     IRLConfig,

@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.io import atomic_path, read_json
 from sb3_slamirl.irl import (
     IRLCallback,

@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.io import read_json
 from sb3_slamirl.irl import (
     IRLConfig,
@@ -62,9 +62,8 @@ def main() -> None:
         expert = OfflineTabularLearner(env, data, gamma=gamma).learn(FeatureGridWorld.TRUE_WEIGHTS, seed=args.seed)
         mu_expert = feature_expectations(env, expert, args.episodes, gamma, seed=args.seed).mu
     else:
-        from sb3_slamirl.envs import ActiveSlamEnv
-
         from sb3_slamirl.data import load_transitions
+        from sb3_slamirl.envs import ActiveSlamEnv
         from sb3_slamirl.expert import resolve_dataset
 
         expert_file = read_json(args.expert / "mu_expert.json", "expert feature expectations (run slamirl expert)")

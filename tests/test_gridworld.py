@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
+
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
 
 

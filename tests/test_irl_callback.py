@@ -3,12 +3,12 @@ import csv
 import numpy as np
 import pytest
 import torch
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
-from sb3_slamirl.policies import TabularQ
 from stable_baselines3 import DQN
 from stable_baselines3.common.logger import configure
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.irl import IRLCallback, LinearRewardWrapper, feature_expectations
+from sb3_slamirl.policies import TabularQ
 
 GAMMA = 0.9
 # an expert that walks the safe shortest path: down to the gap in the trap row, then right

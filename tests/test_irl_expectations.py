@@ -2,9 +2,9 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.irl import (
     RandomPolicy,
     demonstration_feature_expectations,

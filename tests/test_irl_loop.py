@@ -3,9 +3,8 @@ import warnings
 import numpy as np
 import pytest
 import torch
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
-from sb3_slamirl.policies import TabularQ
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.irl import (
     IRLConfig,
     MaxMarginIRL,
@@ -15,6 +14,7 @@ from sb3_slamirl.irl import (
     collect_random_transitions,
     feature_expectations,
 )
+from sb3_slamirl.policies import TabularQ
 
 GAMMA = 0.9
 FAST = {"gamma": GAMMA, "n_episodes": 10, "n_eval_episodes": 10}

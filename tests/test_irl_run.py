@@ -1,6 +1,6 @@
 import numpy as np
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.features import FEATURE_NAMES
 from sb3_slamirl.irl import RandomPolicy, feature_expectations
 from sb3_slamirl.irl.run import PAPER_WEIGHTS, MultiMapEstimator, table2, table2_markdown

@@ -8,11 +8,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+
 from sb3_slamirl.envs.active_slam import ActiveSlamEnv
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
-from sb3_slamirl.policies import TabularQ
-
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import (
     UnreachableGoalError,
@@ -25,6 +24,7 @@ from sb3_slamirl.navigation.path import (
 from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
 from sb3_slamirl.navigation.run import navigate, threshold_from_transitions
 from sb3_slamirl.navigation.threshold import choose_threshold
+from sb3_slamirl.policies import TabularQ
 
 TURNS = np.linspace(-27, 27, 37)
 ACTIONS = ActionTable(np.repeat([1.0, -1.0], 37), np.tile(TURNS, 2))

@@ -17,9 +17,9 @@ import numpy as np
 import pytest
 import rerun as rr
 import rerun.chunk
-from sb3_slamirl.envs.map_spec import MapSpec, Wall
 
 import sb3_slamirl
+from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.recording import METRICS, Recorder, Sim3
 from sb3_slamirl.slam.types import TrackingResult, TrackingState
 

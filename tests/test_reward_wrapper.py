@@ -1,9 +1,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.irl import LinearRewardWrapper
 
 
