@@ -68,7 +68,7 @@ class Survival:
             "agent": self.agent,
             "n": n,
             "mean": mean,
-            "mean_ci": [mean - half, mean + half],
+            "mean_ci": [max(mean - half, 0.0), mean + half],  # a step count is never negative
             "median": float(np.median(x)),
             "median_ci": [float(np.quantile(medians, alpha)), float(np.quantile(medians, 1 - alpha))],
             "n_censored": int((~np.asarray(self.terminated, dtype=bool)).sum()),

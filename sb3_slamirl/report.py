@@ -118,12 +118,14 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
     rows = table3(navigation)
     write_json(out / "table3.json", rows)
     fig3 = reproduction.eval_dir / "fig3_steps_to_failure.png"
-    mode = "quick" if profile.nav_runs < 10 else "full"
+    from sb3_slamirl.reproduce import QUICK
+
+    mode = "quick" if profile.n_transitions == QUICK.n_transitions else "full"
     lines = [
         "# sb3-slamirl reproduction report",
         "",
         f"Profile: **{mode}** ({profile.n_transitions} logged transitions at {profile.width}×{profile.height}, "
-        f"{profile.nav_runs} navigation runs per map and planner). Every number below comes from the runs in "
+        f"{profile.nav_runs} navigation run(s) per map and planner). Every number below comes from the runs in "
         f"this folder.",
         "",
         "Stages reused from earlier runs: " + (", ".join(reproduction.reused) if reproduction.reused else "none") + ".",

@@ -274,6 +274,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: profile's)")
 
 
+def _without_nav_runs(profile: dict[str, Any]) -> dict[str, Any]:
+    return {k: v for k, v in json.loads(json.dumps(profile)).items() if k != "nav_runs"}
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``slamirl reproduce``."""
     profile = QUICK if args.quick else FULL
@@ -282,7 +286,8 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--nav-runs must be at least 1, got {args.nav_runs}")
         profile = Profile(**{**asdict(profile), "nav_runs": args.nav_runs})
     saved = args.out / "profile.json"
-    if _readable(saved) and read_json(saved) != json.loads(json.dumps(asdict(profile))):
+    # More navigation runs only add runs, so a folder made with fewer stays valid.
+    if _readable(saved) and _without_nav_runs(read_json(saved)) != _without_nav_runs(asdict(profile)):
         raise ValueError(
             f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
         )
