@@ -199,7 +199,7 @@ def rollouts(
     :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to.
     :param on_episode: called after each episode with ``(episode, map, length, terminated)``, for progress.
     """
-    from sb3_slamirl.envs import ActiveSlamEnv
+    from sb3_slamirl.expert import make_env
     from sb3_slamirl.irl import feature_expectations
 
     by_episode: dict[int, tuple[int, bool, str]] = {}
@@ -207,16 +207,7 @@ def rollouts(
         episodes = [e for e in range(n_episodes) if e % len(maps) == m]
         if not episodes:
             continue
-        env = ActiveSlamEnv(
-            map_name=map_name,
-            width=config.get("width", 320),
-            height=config.get("height", 240),
-            max_steps=config.get("max_steps", 200),
-            frames_per_step=config.get("frames_per_step", 4),
-            actuation_noise=config.get("actuation_noise", 0.0),
-            render_mode=None,
-            recorder=recorder,
-        )
+        env = make_env(config, map_name, recorder=recorder)
         try:
             for e in episodes:
                 # Only the lengths matter here, so any discount does; 0.9 is the learners' default.

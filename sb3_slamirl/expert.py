@@ -48,11 +48,12 @@ def resolve_dataset(path: str | Path) -> Path:
     return path / "dataset" if (path / "dataset").is_dir() else path
 
 
-def make_env(config: dict[str, Any], map_name: str) -> Any:
+def make_env(config: dict[str, Any], map_name: str, **overrides: Any) -> Any:
     """An ActiveSlam env with the image size and dynamics the data was collected with.
 
     :param config: the collection's ``config.json`` (or defaults when missing).
     :param map_name: the map.
+    :param overrides: further ``ActiveSlamEnv`` keyword arguments (e.g. ``recorder``).
     """
     from sb3_slamirl.envs import ActiveSlamEnv
 
@@ -64,6 +65,7 @@ def make_env(config: dict[str, Any], map_name: str) -> Any:
         frames_per_step=config.get("frames_per_step", 4),
         actuation_noise=config.get("actuation_noise", 0.0),
         render_mode=None,
+        **overrides,
     )
 
 
