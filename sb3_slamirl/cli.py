@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from types import ModuleType
 
 COMMANDS: dict[str, tuple[str, str]] = {
     "collect": ("sb3_slamirl.data.collect", "record random-policy transitions with the tracker in the loop"),
@@ -31,6 +32,20 @@ def _top_level_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def command_parser(name: str) -> tuple[ModuleType, argparse.ArgumentParser]:
+    """The module of subcommand ``name`` and its argument parser.
+
+    :raises KeyError: an unknown command.
+    """
+    module_name, text = COMMANDS[name]
+    module = importlib.import_module(module_name)
+    parser = argparse.ArgumentParser(
+        prog=f"slamirl {name}", description=text, formatter_class=argparse.ArgumentDefaultsHelpFormatter
+    )
+    module.add_arguments(parser)
+    return module, parser
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``slamirl`` console script."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -40,12 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
         _top_level_parser().error(f"unknown command {name!r}; choose from {', '.join(COMMANDS)}")
-    module_name, text = COMMANDS[name]
-    module = importlib.import_module(module_name)
-    parser = argparse.ArgumentParser(
-        prog=f"slamirl {name}", description=text, formatter_class=argparse.ArgumentDefaultsHelpFormatter
-    )
-    module.add_arguments(parser)
+    module, parser = command_parser(name)
     return int(module.run(parser.parse_args(rest)) or 0)
 
 

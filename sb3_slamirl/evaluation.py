@@ -249,16 +249,15 @@ def run(args: argparse.Namespace) -> int:
 
     :param args: parsed arguments.
     """
+    from sb3_slamirl.data.collect import collection_config
     from sb3_slamirl.envs import ActiveSlamEnv
     from sb3_slamirl.expert import DEFAULT_DATA
-    from sb3_slamirl.io import read_json
 
     if args.episodes < 1:
         print(f"slamirl evaluate: error: --episodes must be at least 1, got {args.episodes}")
         return 2
     data_dir = args.data if args.data is not None else DEFAULT_DATA
-    config_path = data_dir / "config.json"
-    config = read_json(config_path, "collection config") if config_path.is_file() else {}
+    config = collection_config(data_dir)
     if args.max_steps is not None:
         config = {**config, "max_steps": args.max_steps}
     maps = args.maps or config.get("maps") or list(DEFAULT_MAPS)

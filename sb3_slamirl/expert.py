@@ -30,7 +30,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.io import read_json, write_json
+from sb3_slamirl.io import write_json
 
 DEFAULT_DATA = Path("logs/data/random")
 DEFAULT_OUT = Path("logs/expert")
@@ -55,18 +55,12 @@ def make_env(config: dict[str, Any], map_name: str, **overrides: Any) -> Any:
     :param map_name: the map.
     :param overrides: further ``ActiveSlamEnv`` keyword arguments (e.g. ``recorder``).
     """
+    from sb3_slamirl.data.collect import CollectConfig
     from sb3_slamirl.envs import ActiveSlamEnv
 
-    return ActiveSlamEnv(
-        map_name=map_name,
-        width=config.get("width", 320),
-        height=config.get("height", 240),
-        max_steps=config.get("max_steps", 200),
-        frames_per_step=config.get("frames_per_step", 4),
-        actuation_noise=config.get("actuation_noise", 0.0),
-        render_mode=None,
-        **overrides,
-    )
+    kwargs = CollectConfig().env_kwargs()  # the collection's defaults, where its config is silent
+    kwargs.update({key: config[key] for key in kwargs.keys() & config.keys()})
+    return ActiveSlamEnv(map_name=map_name, **{**kwargs, **overrides})
 
 
 def learn_tabular_expert(
@@ -229,12 +223,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``slamirl expert``."""
     from sb3_slamirl.data import load_transitions
+    from sb3_slamirl.data.collect import collection_config
 
     start = time.perf_counter()
     dataset_dir = resolve_dataset(args.data)
     data = load_transitions(dataset_dir)
-    config_path = dataset_dir.parent / "config.json"
-    config = read_json(config_path, "collection config") if config_path.is_file() else {}
+    config = collection_config(dataset_dir)
     maps = args.maps or config.get("maps") or sorted(set(data.episode_maps.tolist()))
     if args.max_steps is not None:
         config = {**config, "max_steps": args.max_steps}

@@ -15,6 +15,17 @@ from sb3_slamirl.io import atomic_path, read_json
 if TYPE_CHECKING:
     from sb3_slamirl.reproduce import Reproduction
 
+PAPER_TABLE3 = {  # success % over 10 runs (paper, Table 3); the paper has no regular-planner row
+    ("map1", "rl"): 90,
+    ("map1", "irl"): 100,
+    ("map2", "rl"): 80,
+    ("map2", "irl"): 90,
+    ("map3", "rl"): 80,
+    ("map3", "irl"): 70,
+    ("map4", "rl"): 60,
+    ("map4", "irl"): 80,
+}
+
 
 def wilson_interval(successes: int, runs: int, confidence: float = 0.95) -> tuple[float, float]:
     """Wilson score interval of a success rate, as fractions.
@@ -34,8 +45,6 @@ def table3(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
     :param results: navigation results (``NavigationResult.to_dict()``).
     """
-    from sb3_slamirl.reproduce import PAPER_TABLE3
-
     groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
     for r in results:
         groups[(r["map_name"], r["planner"])].append(r)
@@ -101,10 +110,6 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _relative(path: Path, start: Path) -> str:
-    return os.path.relpath(path, start)
-
-
 def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -> Path:
     """Write ``report.md`` (and ``table3.json``) into the reproduction's folder; return the report's path."""
     from sb3_slamirl.evaluation import markdown_table
@@ -118,13 +123,11 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
     rows = table3(navigation)
     write_json(out / "table3.json", rows)
     fig3 = reproduction.eval_dir / "fig3_steps_to_failure.png"
-    from sb3_slamirl.reproduce import QUICK
-
-    mode = "quick" if profile.n_transitions == QUICK.n_transitions else "full"
     lines = [
         "# sb3-slamirl reproduction report",
         "",
-        f"Profile: **{mode}** ({profile.n_transitions} logged transitions at {profile.width}×{profile.height}, "
+        f"Profile: **{reproduction.label}** ({profile.n_transitions} logged transitions at "
+        f"{profile.width}×{profile.height}, "
         f"{profile.nav_runs} navigation run(s) per map and planner). Every number below comes from the runs in "
         f"this folder.",
         "",
@@ -143,7 +146,7 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
         table2,
         "## Fig. 3: steps to SLAM failure",
         "",
-        f"![steps to SLAM failure]({_relative(fig3, out)})",
+        f"![steps to SLAM failure]({os.path.relpath(fig3, out)})",
         "",
         markdown_table(survival["agents"]),
         "The paper's Fig. 3 shows the IRL agent surviving longer than the RL expert.",

@@ -16,7 +16,6 @@ navigation runs are reused one by one, so an interrupted reproduction continues 
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import time
 from dataclasses import asdict, dataclass
@@ -27,17 +26,6 @@ from sb3_slamirl.io import read_json, write_json
 
 PLANNERS = ("regular", "rl", "irl")
 NAV_MAPS = ("map1", "map2", "map3", "map4")
-
-PAPER_TABLE3 = {  # success % over 10 runs (paper, Table 3); the paper has no regular-planner row
-    ("map1", "rl"): 90,
-    ("map1", "irl"): 100,
-    ("map2", "rl"): 80,
-    ("map2", "irl"): 90,
-    ("map3", "rl"): 80,
-    ("map3", "irl"): 70,
-    ("map4", "rl"): 60,
-    ("map4", "irl"): 80,
-}
 
 
 @dataclass(frozen=True)
@@ -104,11 +92,9 @@ QUICK = Profile(  # 320×240 still: at 160×120 the tracker loses straight, care
 
 def run_subcommand(name: str, argv: list[str]) -> int:
     """Run ``slamirl <name> <argv>`` in this process, exactly as the command line would."""
-    from sb3_slamirl.cli import COMMANDS
+    from sb3_slamirl.cli import command_parser
 
-    module = importlib.import_module(COMMANDS[name][0])
-    parser = argparse.ArgumentParser(prog=f"slamirl {name}")
-    module.add_arguments(parser)
+    module, parser = command_parser(name)
     code = int(module.run(parser.parse_args(argv)) or 0)
     if code != 0:
         raise RuntimeError(f"`slamirl {name} {' '.join(argv)}` failed with exit code {code}")
@@ -135,11 +121,13 @@ class Reproduction:
     :param profile: the amount of work (:data:`FULL` or :data:`QUICK`).
     :param workers: processes for the collection.
     :param seed: base seed of every stage.
+    :param label: the profile's name in the report.
     """
 
-    def __init__(self, out: Path, profile: Profile, workers: int = 1, seed: int = 0) -> None:
+    def __init__(self, out: Path, profile: Profile, workers: int = 1, seed: int = 0, label: str = "full") -> None:
         self.out = Path(out)
         self.profile = profile
+        self.label = label
         self.workers = workers
         self.seed = seed
         self.reused: list[str] = []
@@ -219,7 +207,8 @@ class Reproduction:
 
         p = self.profile
         start = time.perf_counter()
-        models = {"rl": load_model("rl", self.expert_dir / "expert.zip"), "irl": load_model("irl", self._irl_model())}
+        model_paths = {"rl": self.expert_dir / "expert.zip", "irl": self._irl_model()}
+        models: dict[str, Any] = {}  # loaded, with their thresholds, only when a run is not reused
         thresholds: dict[str, float] = {}
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
         results, n_reused = [], 0
@@ -229,8 +218,8 @@ class Reproduction:
                 results.append(read_json(path))
                 n_reused += 1
                 continue
-            if planner != "regular" and planner not in thresholds:
-                model = models[planner]
+            if planner != "regular" and planner not in models:
+                model = models[planner] = load_model(planner, model_paths[planner])
                 thresholds[planner] = load_threshold(model, model.discretizer, self.data_dir).threshold
             result = navigate(
                 map_name,
@@ -291,6 +280,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(
             f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
         )
-    report = Reproduction(args.out, profile, workers=args.workers, seed=args.seed).run()
+    report = Reproduction(
+        args.out, profile, workers=args.workers, seed=args.seed, label="quick" if args.quick else "full"
+    ).run()
     print(f"report -> {report}")
     return 0

@@ -370,6 +370,16 @@ def consolidate(out: str | os.PathLike, n_transitions: int) -> TransitionDataset
     return TransitionDataset.from_episodes(episodes)
 
 
+def collection_config(path: str | os.PathLike) -> dict[str, Any]:
+    """The settings in a collection's ``config.json``, or {} when it has none.
+
+    :param path: ``slamirl collect``'s folder, or the ``dataset`` folder inside it.
+    """
+    path = Path(path)
+    config = (path.parent if path.name == "dataset" else path) / "config.json"
+    return read_json(config, "collection config") if config.is_file() else {}
+
+
 def _read_config(path: Path) -> CollectConfig:
     raw = read_json(path, "collection config")
     try:

@@ -118,6 +118,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.table import Table
 
     from sb3_slamirl.data import load_transitions
+    from sb3_slamirl.data.collect import collection_config
     from sb3_slamirl.expert import make_env, resolve_dataset
     from sb3_slamirl.irl import IRLConfig, MaxMarginIRL, OfflineDQNLearner, OfflineTabularLearner
 
@@ -127,8 +128,7 @@ def run(args: argparse.Namespace) -> int:
     mu_expert, gamma = np.asarray(expert["mu"], dtype=np.float64), float(expert["gamma"])
     dataset_dir = resolve_dataset(args.data)
     data = load_transitions(dataset_dir)
-    config_path = dataset_dir.parent / "config.json"
-    env_config = read_json(config_path, "collection config") if config_path.is_file() else {}
+    env_config = collection_config(dataset_dir)
     if args.max_steps is not None:
         env_config = {**env_config, "max_steps": args.max_steps}
     maps = args.maps or list(dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))

@@ -162,13 +162,10 @@ def collection_env_settings(data_dir: str | Path | None = None) -> dict[str, Any
 
     :param data_dir: ``slamirl collect``'s folder; None uses :data:`DEFAULT_DATA`.
     """
-    from sb3_slamirl.io import read_json
+    from sb3_slamirl.data.collect import collection_config
 
-    path = Path(data_dir if data_dir is not None else DEFAULT_DATA)
-    config = path.parent / "config.json" if path.name == "dataset" else path / "config.json"
-    if not config.is_file():
-        return {}
-    return {k: v for k, v in read_json(config, "collection config").items() if k in ENV_SETTINGS}
+    config = collection_config(data_dir if data_dir is not None else DEFAULT_DATA)
+    return {k: v for k, v in config.items() if k in ENV_SETTINGS}
 
 
 def navigate(
