@@ -60,7 +60,7 @@ class Profile:
     nav_runs: int
 
 
-FULL = Profile(
+PAPER = Profile(  # the paper's scale; on 2 cores many hours, dominated by μ episodes of up to 200 steps
     n_transitions=13_500,
     width=320,
     height=240,
@@ -74,20 +74,38 @@ FULL = Profile(
     nav_maps=NAV_MAPS,
     nav_runs=20,
 )
-QUICK = Profile(  # 320×240 still: at 160×120 the tracker loses straight, careful motion within a few steps
-    n_transitions=600,
+FULL = Profile(  # every stage at the paper's episode counts, sized to finish in about 1.5 h on 2 cores
+    n_transitions=4_000,
     width=320,
     height=240,
-    collect_maps=("map1", "map2"),
-    max_steps=30,
-    expert_episodes=4,
-    irl_iterations=2,
-    irl_episodes=4,
-    irl_eval_episodes=0,
-    eval_episodes=4,
+    collect_maps=NAV_MAPS,
+    max_steps=60,
+    expert_episodes=20,
+    irl_iterations=8,
+    irl_episodes=20,
+    irl_eval_episodes=8,
+    eval_episodes=20,
     nav_maps=NAV_MAPS,
-    nav_runs=1,
+    nav_runs=20,
 )
+QUICK = (
+    Profile(  # a few minutes; 320×240 still: at 160×120 the tracker loses straight, careful motion within a few steps
+        n_transitions=600,
+        width=320,
+        height=240,
+        collect_maps=("map1", "map2"),
+        max_steps=30,
+        expert_episodes=4,
+        irl_iterations=2,
+        irl_episodes=4,
+        irl_eval_episodes=0,
+        eval_episodes=4,
+        nav_maps=NAV_MAPS,
+        nav_runs=1,
+    )
+)
+PROFILES = {"quick": QUICK, "full": FULL, "paper": PAPER}
+"""Profiles by name: ``quick`` for a smoke run, ``full`` for this machine, ``paper`` for the paper's scale."""
 
 
 def run_subcommand(name: str, argv: list[str]) -> int:
@@ -118,7 +136,7 @@ class Reproduction:
     """The pipeline over one output folder.
 
     :param out: output folder; every artefact and the report go here.
-    :param profile: the amount of work (:data:`FULL` or :data:`QUICK`).
+    :param profile: the amount of work (:data:`QUICK`, :data:`FULL` or :data:`PAPER`).
     :param workers: processes for the collection.
     :param seed: base seed of every stage.
     :param label: the profile's name in the report.
@@ -257,10 +275,17 @@ class Reproduction:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``slamirl reproduce``."""
     parser.add_argument("--out", type=Path, default=Path("logs/reproduce"), help="output folder (resumed if present)")
-    parser.add_argument("--quick", action="store_true", help="a few-minute version: small images, few episodes")
+    parser.add_argument(
+        "--profile",
+        choices=tuple(PROFILES),
+        default="full",
+        help="quick: minutes, 600 transitions; full: about 1.5 h on 2 cores, 4,000 transitions; "
+        "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
+    )
+    parser.add_argument("--quick", action="store_true", help="same as --profile quick")
     parser.add_argument("--workers", type=int, default=2, help="processes for the collection")
     parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
-    parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: profile's)")
+    parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: the profile's)")
 
 
 def _without_nav_runs(profile: dict[str, Any]) -> dict[str, Any]:
@@ -269,7 +294,8 @@ def _without_nav_runs(profile: dict[str, Any]) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``slamirl reproduce``."""
-    profile = QUICK if args.quick else FULL
+    label = "quick" if args.quick else args.profile
+    profile = PROFILES[label]
     if args.nav_runs is not None:
         if args.nav_runs < 1:
             raise ValueError(f"--nav-runs must be at least 1, got {args.nav_runs}")
@@ -280,8 +306,6 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(
             f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
         )
-    report = Reproduction(
-        args.out, profile, workers=args.workers, seed=args.seed, label="quick" if args.quick else "full"
-    ).run()
+    report = Reproduction(args.out, profile, workers=args.workers, seed=args.seed, label=label).run()
     print(f"report -> {report}")
     return 0

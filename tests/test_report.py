@@ -43,6 +43,6 @@ def test_table3_counts_rates_and_reasons():
 
 def test_reproduce_refuses_a_folder_made_with_other_settings(tmp_path):
     write_json(tmp_path / "profile.json", {**QUICK.__dict__, "n_transitions": 1})
-    args = argparse.Namespace(out=tmp_path, quick=True, workers=1, seed=0, nav_runs=None)
+    args = argparse.Namespace(out=tmp_path, quick=True, profile="full", workers=1, seed=0, nav_runs=None)
     with pytest.raises(ValueError, match="other settings"):
         run(args)
