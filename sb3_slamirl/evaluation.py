@@ -13,6 +13,7 @@ long-lived agent), and the table reports how many there were.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import time
 from collections.abc import Callable
@@ -183,6 +184,7 @@ def rollouts(
     seed: int,
     recorder: Any = None,
     on_episode: Callable[[int, str, int, bool], None] | None = None,
+    pool: Any = None,
 ) -> Survival:
     """Steps to SLAM failure of ``model`` over ``n_episodes`` episodes cycling through ``maps``.
 
@@ -196,34 +198,43 @@ def rollouts(
     :param maps: maps to cycle through.
     :param n_episodes: episodes in all.
     :param seed: seed of episode 0.
-    :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to.
+    :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to; recorded
+        episodes run in this process, one after another.
     :param on_episode: called after each episode with ``(episode, map, length, terminated)``, for progress.
+    :param pool: an :class:`sb3_slamirl.episodes.EpisodePool` running the episodes (default: this process).
     """
+    from sb3_slamirl.episodes import EpisodePool, spread
     from sb3_slamirl.expert import make_env
     from sb3_slamirl.irl import feature_expectations
 
-    by_episode: dict[int, tuple[int, bool, str]] = {}
-    for m, map_name in enumerate(maps):
-        episodes = [e for e in range(n_episodes) if e % len(maps) == m]
-        if not episodes:
-            continue
-        env = make_env(config, map_name, recorder=recorder)
+    episodes = spread(maps, n_episodes, seed)
+
+    def report(e: int, part: Any) -> None:
+        if on_episode is not None:
+            on_episode(e, episodes[e][0], int(part.lengths[0]), bool(part.terminated[0]))
+
+    # Only the lengths matter here, so any discount does; 0.9 is the learners' default.
+    if recorder is None:
+        with EpisodePool(1) if pool is None else contextlib.nullcontext(pool) as runner:
+            parts = runner.expectations(model, config, episodes, gamma=0.9, on_result=report)
+    else:
+        parts = []
+        envs: dict[str, Any] = {}
         try:
-            for e in episodes:
-                # Only the lengths matter here, so any discount does; 0.9 is the learners' default.
-                mu = feature_expectations(env, model, n_episodes=1, gamma=0.9, seed=seed + e)
-                by_episode[e] = (int(mu.lengths[0]), bool(mu.terminated[0]), map_name)
-                if on_episode is not None:
-                    on_episode(e, map_name, *by_episode[e][:2])
+            for e, (map_name, episode_seed) in enumerate(episodes):
+                if map_name not in envs:
+                    envs[map_name] = make_env(config, map_name, recorder=recorder)
+                parts.append(feature_expectations(envs[map_name], model, n_episodes=1, gamma=0.9, seed=episode_seed))
+                report(e, parts[-1])
         finally:
-            env.close()
-    order = sorted(by_episode)
+            for env in envs.values():
+                env.close()
     return Survival(
         agent=agent_name,
-        lengths=np.array([by_episode[e][0] for e in order]),
-        terminated=np.array([by_episode[e][1] for e in order]),
-        maps=[by_episode[e][2] for e in order],
-        seeds=[seed + e for e in order],
+        lengths=np.array([int(p.lengths[0]) for p in parts]),
+        terminated=np.array([bool(p.terminated[0]) for p in parts]),
+        maps=[m for m, _ in episodes],
+        seeds=[s for _, s in episodes],
     )
 
 
@@ -242,6 +253,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="step cap per episode (default: the collection's)")
     parser.add_argument("--out", type=Path, default=Path("logs/evaluate"), help="output folder")
     parser.add_argument("--record", type=Path, default=None, help="write a rerun recording (.rrd) of every episode")
+    parser.add_argument("--workers", type=int, default=1, help="processes running the episodes (not with --record)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -279,8 +291,11 @@ def run(args: argparse.Namespace) -> int:
         from sb3_slamirl.recording import Recorder
 
         recorder = Recorder(args.record, recording_name=f"evaluate {' '.join(args.agents)}")
+    from sb3_slamirl.episodes import EpisodePool
+
     start = time.perf_counter()
     results = []
+    pool = EpisodePool(1 if recorder is not None else args.workers)
     try:
         for name, model in models.items():
             t0 = time.perf_counter()
@@ -289,7 +304,7 @@ def run(args: argparse.Namespace) -> int:
                 ended = "SLAM lost" if failed else "step cap"
                 print(f"  {name} episode {e + 1}/{args.episodes} on {map_name}: {length} steps ({ended})", flush=True)
 
-            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder, progress))
+            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder, progress, pool))
             s = results[-1]
             print(
                 f"{name}: median {np.median(s.lengths):.1f}, mean {s.lengths.mean():.1f} steps to SLAM failure over "
@@ -298,6 +313,7 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
     finally:
+        pool.close()
         if recorder is not None:
             recorder.close()
     summaries = [r.summary(seed=args.seed) for r in results]

@@ -160,36 +160,29 @@ def learn_dqn_expert(
     return model
 
 
-def measure(model: Any, config: dict[str, Any], maps: list[str], n_episodes: int, gamma: float, seed: int) -> Any:
+def measure(
+    model: Any, config: dict[str, Any], maps: list[str], n_episodes: int, gamma: float, seed: int, workers: int = 1
+) -> Any:
     """μ of ``model`` over ``n_episodes`` episodes cycling through ``maps``; episode ``e`` uses seed ``seed + e``.
 
+    :param workers: processes running the episodes.
     :return: a :class:`sb3_slamirl.irl.FeatureExpectations` over all episodes, plus the maps and seeds.
     """
-    from sb3_slamirl.irl import FeatureExpectations, feature_expectations
+    from sb3_slamirl.episodes import EpisodePool, spread
+    from sb3_slamirl.irl import FeatureExpectations
 
-    parts, episode_maps, episode_seeds = [], [], []
-    for m, map_name in enumerate(maps):
-        episodes = [e for e in range(n_episodes) if e % len(maps) == m]
-        if not episodes:
-            continue
-        env = make_env(config, map_name)
-        try:
-            for e in episodes:
-                parts.append(feature_expectations(env, model, n_episodes=1, gamma=gamma, seed=seed + e))
-                end = "SLAM failure" if parts[-1].terminated[0] else "time limit"
-                print(f"  {type(model).__name__} seed {seed + e} on {map_name}: {parts[-1].lengths[0]} steps ({end})")
-                episode_maps.append(map_name)
-                episode_seeds.append(seed + e)
-        finally:
-            env.close()
-    order = np.argsort(episode_seeds)
-    result = FeatureExpectations(
-        mu=np.mean([p.mu for p in parts], axis=0),
-        episode_mus=np.concatenate([p.episode_mus for p in parts])[order],
-        lengths=np.concatenate([p.lengths for p in parts])[order],
-        terminated=np.concatenate([p.terminated for p in parts])[order],
-    )
-    return result, [episode_maps[i] for i in order], [episode_seeds[i] for i in order]
+    episodes = spread(maps, n_episodes, seed)
+
+    def progress(i: int, part: Any) -> None:
+        end = "SLAM failure" if part.terminated[0] else "time limit"
+        map_name, episode_seed = episodes[i]
+        print(
+            f"  {type(model).__name__} seed {episode_seed} on {map_name}: {part.lengths[0]} steps ({end})", flush=True
+        )
+
+    with EpisodePool(workers) as pool:
+        parts = pool.expectations(model, config, episodes, gamma, on_result=progress)
+    return FeatureExpectations.concatenate(parts), [m for m, _ in episodes], [s for _, s in episodes]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -218,6 +211,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the model and of episode 0 of mu_E")
     parser.add_argument("--compare-random", action="store_true", help="also run a random policy on the same seeds")
+    parser.add_argument("--workers", type=int, default=1, help="processes running the mu_E episodes")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -280,7 +274,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"expert model -> {model_path}")
 
     if args.episodes > 0:
-        mu, episode_maps, seeds = measure(model, config, maps, args.episodes, args.gamma, args.seed)
+        mu, episode_maps, seeds = measure(model, config, maps, args.episodes, args.gamma, args.seed, args.workers)
         write_json(
             args.out / "mu_expert.json",
             {**mu.to_dict(), "gamma": args.gamma, "algo": args.algo, "maps": episode_maps, "seeds": seeds},
@@ -292,7 +286,7 @@ def run(args: argparse.Namespace) -> int:
             probe = make_env(config, maps[0])
             random_policy = RandomPolicy(probe.observation_space, probe.action_space, seed=args.seed)
             probe.close()
-            mu_random, _, _ = measure(random_policy, config, maps, args.episodes, args.gamma, args.seed)
+            mu_random, _, _ = measure(random_policy, config, maps, args.episodes, args.gamma, args.seed, args.workers)
             survival = {
                 "seeds": seeds,
                 "maps": episode_maps,

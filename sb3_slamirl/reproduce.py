@@ -132,12 +132,34 @@ def _readable(*paths: Path) -> bool:
     return True
 
 
+def navigation_run(
+    map_name: str,
+    planner: str,
+    seed: int,
+    model_ref: tuple | None,
+    threshold: float | None,
+    data_dir: str,
+    out: str,
+) -> dict[str, Any]:
+    """One ``slamirl navigate`` run, its result written to ``out`` at once (a pool job).
+
+    :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for ``regular``.
+    """
+    from sb3_slamirl.episodes import cached_model
+    from sb3_slamirl.navigation.run import navigate
+
+    model = None if model_ref is None else cached_model(model_ref)
+    result = navigate(map_name, planner, seed=seed, model=model, threshold=threshold, data_dir=data_dir).to_dict()
+    write_json(Path(out), result)
+    return result
+
+
 class Reproduction:
     """The pipeline over one output folder.
 
     :param out: output folder; every artefact and the report go here.
     :param profile: the amount of work (:data:`QUICK`, :data:`FULL` or :data:`PAPER`).
-    :param workers: processes for the collection.
+    :param workers: processes running the episodes of every stage.
     :param seed: base seed of every stage.
     :param label: the profile's name in the report.
     """
@@ -193,7 +215,7 @@ class Reproduction:
     def expert(self) -> None:
         done = _readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
         argv = ["--data", str(self.data_dir), "--out", str(self.expert_dir), "--seed", str(self.seed)]
-        argv += ["--episodes", str(self.profile.expert_episodes)]
+        argv += ["--episodes", str(self.profile.expert_episodes), "--workers", str(self.workers)]
         self._stage("expert", done, argv)
 
     def irl(self) -> None:
@@ -202,7 +224,7 @@ class Reproduction:
         done = _readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
         argv = ["--expert", str(self.expert_dir), "--data", str(self.data_dir), "--out", str(self.irl_dir)]
         argv += ["--max-iterations", str(p.irl_iterations), "--episodes", str(p.irl_episodes)]
-        argv += ["--eval-episodes", str(p.irl_eval_episodes), "--seed", str(self.seed)]
+        argv += ["--eval-episodes", str(p.irl_eval_episodes), "--seed", str(self.seed), "--workers", str(self.workers)]
         if (self.irl_dir).is_dir() and any(self.irl_dir.iterdir()):
             argv.append("--resume")
         self._stage("irl", done, argv)
@@ -211,7 +233,14 @@ class Reproduction:
         done = _readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
         argv = ["--episodes", str(self.profile.eval_episodes), "--data", str(self.data_dir)]
         argv += ["--expert", str(self.expert_dir / "expert.zip"), "--irl", str(self._irl_model())]
-        argv += ["--out", str(self.eval_dir), "--max-steps", str(self.profile.max_steps)]
+        argv += [
+            "--out",
+            str(self.eval_dir),
+            "--max-steps",
+            str(self.profile.max_steps),
+            "--workers",
+            str(self.workers),
+        ]
         self._stage("evaluate", done, argv)
 
     def _irl_model(self) -> Path:
@@ -221,40 +250,37 @@ class Reproduction:
         """Every (map, planner, seed) run; a run whose JSON result exists is reused."""
         from tqdm import tqdm
 
-        from sb3_slamirl.navigation.run import load_model, load_threshold, navigate
+        from sb3_slamirl.episodes import EpisodePool, portable
+        from sb3_slamirl.navigation.run import load_model, load_threshold
 
         p = self.profile
         start = time.perf_counter()
-        model_paths = {"rl": self.expert_dir / "expert.zip", "irl": self._irl_model()}
-        models: dict[str, Any] = {}  # loaded, with their thresholds, only when a run is not reused
-        thresholds: dict[str, float] = {}
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
-        results, n_reused = [], 0
-        for map_name, planner, seed in tqdm(runs, desc="navigate", unit="run"):
-            path = self.nav_dir / f"{map_name}_{planner}_seed{seed}.json"
-            if _readable(path):
-                results.append(read_json(path))
-                n_reused += 1
-                continue
-            if planner != "regular" and planner not in models:
-                model = models[planner] = load_model(planner, model_paths[planner])
-                thresholds[planner] = load_threshold(model, model.discretizer, self.data_dir).threshold
-            result = navigate(
-                map_name,
-                planner,
-                seed=self.seed + seed,
-                model=models.get(planner),
-                threshold=thresholds.get(planner),
-                data_dir=self.data_dir,
-            ).to_dict()
-            write_json(path, result)
-            results.append(result)
+        paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
+        todo = [i for i, path in enumerate(paths) if not _readable(path)]
+        model_paths = {"rl": self.expert_dir / "expert.zip", "irl": self._irl_model()}
+        planners = {runs[i][1] for i in todo} - {"regular"}
+        models, thresholds = {}, {}
+        for planner in sorted(planners):  # loaded, with their thresholds, only for runs not reused
+            model = load_model(planner, model_paths[planner])
+            thresholds[planner] = load_threshold(model, model.discretizer, self.data_dir).threshold
+            models[planner] = portable(model)
+        jobs = []
+        for i in todo:
+            map_name, planner, seed = runs[i]
+            ref, threshold = models.get(planner), thresholds.get(planner)
+            jobs.append((map_name, planner, self.seed + seed, ref, threshold, str(self.data_dir), str(paths[i])))
+        n_reused = len(runs) - len(todo)
+        bar = tqdm(total=len(runs), initial=n_reused, desc="navigate", unit="run")
+        with EpisodePool(self.workers) as pool:
+            pool.map(navigation_run, jobs, on_result=lambda i, result: bar.update())
+        bar.close()
         if n_reused == len(runs):
             self.reused.append("navigate")
         elif n_reused:
             self.reused.append(f"navigate ({n_reused} of {len(runs)} runs)")
         self.timings["navigate"] = time.perf_counter() - start
-        return results
+        return [read_json(path) for path in paths]
 
     def run(self) -> Path:
         """Run every stage and write ``report.md``; return its path."""
@@ -283,7 +309,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")
-    parser.add_argument("--workers", type=int, default=2, help="processes for the collection")
+    parser.add_argument("--workers", type=int, default=2, help="processes running episodes in every stage")
     parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
     parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: the profile's)")
 

@@ -1,6 +1,7 @@
 import numpy as np
 
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
+from sb3_slamirl.episodes import EpisodePool
 from sb3_slamirl.features import FEATURE_NAMES
 from sb3_slamirl.irl import RandomPolicy, feature_expectations
 from sb3_slamirl.irl.run import PAPER_WEIGHTS, MultiMapEstimator, table2, table2_markdown
@@ -16,11 +17,17 @@ def test_table2_puts_learnt_weights_next_to_the_papers():
     assert "cosine(learnt, paper) = 1.000" in markdown
 
 
+def gridworld(config, map_name):
+    return FeatureGridWorld(size=config[map_name])
+
+
 def test_multi_map_estimator_cycles_maps_with_per_episode_seeds():
-    envs = {"small": FeatureGridWorld(size=3), "large": FeatureGridWorld(size=6)}
-    estimator = MultiMapEstimator(envs, ["small", "large"], gamma=0.9)
+    config = {"small": 3, "large": 6}
+    envs = {name: gridworld(config, name) for name in config}
     space = envs["small"].action_space
-    result = estimator(RandomPolicy(envs["small"].observation_space, space, seed=0), 4, seed=10)
+    with EpisodePool(1, env_factory=gridworld) as pool:
+        estimator = MultiMapEstimator(pool, config, ["small", "large"], gamma=0.9)
+        result = estimator(RandomPolicy(envs["small"].observation_space, space, seed=0), 4, seed=10)
     assert result.n_episodes == 4
     # episode e ran on maps[e % 2] with seed 10 + e, exactly as a single-episode estimate there
     for e in range(4):

@@ -24,7 +24,7 @@ failure (``terminated``) are returned alongside μ, since evaluation needs them.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
 
@@ -87,6 +87,19 @@ class FeatureExpectations:
     episode_mus: np.ndarray
     lengths: np.ndarray
     terminated: np.ndarray
+
+    @classmethod
+    def concatenate(cls, parts: Sequence[FeatureExpectations]) -> FeatureExpectations:
+        """The estimate over all episodes of ``parts``, in their order."""
+        if not parts:
+            raise ValueError("no feature expectations to concatenate")
+        episode_mus = np.concatenate([p.episode_mus for p in parts])
+        return cls(
+            mu=episode_mus.mean(axis=0),
+            episode_mus=episode_mus,
+            lengths=np.concatenate([p.lengths for p in parts]),
+            terminated=np.concatenate([p.terminated for p in parts]),
+        )
 
     @property
     def n_episodes(self) -> int:

@@ -38,29 +38,22 @@ DEFAULT_OUT = Path("logs/irl")
 class MultiMapEstimator:
     """μ over episodes spread over maps as ``slamirl expert`` spreads μ_E's: episode ``e`` on ``maps[e % n]``.
 
-    :param envs: one env per map, kept open across iterations.
+    :param pool: the :class:`sb3_slamirl.episodes.EpisodePool` that runs the episodes.
+    :param config: env settings (the collection's ``config.json``), passed to the pool's env factory.
     :param maps: the map order.
     :param gamma: discount factor.
     """
 
-    def __init__(self, envs: dict[str, Any], maps: list[str], gamma: float) -> None:
-        self.envs, self.maps, self.gamma = envs, maps, gamma
+    def __init__(self, pool: Any, config: dict[str, Any], maps: list[str], gamma: float) -> None:
+        self.pool, self.config, self.maps, self.gamma = pool, config, maps, gamma
 
     def __call__(self, model: Any, n_episodes: int, seed: int) -> Any:
         """Estimate μ of ``model``: episode ``e`` is reset with ``seed + e``, as :func:`feature_expectations` does."""
-        from sb3_slamirl.irl import FeatureExpectations, feature_expectations
+        from sb3_slamirl.episodes import spread
+        from sb3_slamirl.irl import FeatureExpectations
 
-        parts = [
-            feature_expectations(self.envs[self.maps[e % len(self.maps)]], model, 1, self.gamma, seed=seed + e)
-            for e in range(n_episodes)
-        ]
-        episode_mus = np.concatenate([p.episode_mus for p in parts])
-        return FeatureExpectations(
-            mu=episode_mus.mean(axis=0),
-            episode_mus=episode_mus,
-            lengths=np.concatenate([p.lengths for p in parts]),
-            terminated=np.concatenate([p.terminated for p in parts]),
-        )
+        episodes = spread(self.maps, n_episodes, seed)
+        return FeatureExpectations.concatenate(self.pool.expectations(model, self.config, episodes, self.gamma))
 
 
 def table2(weights: Any) -> list[dict[str, Any]]:
@@ -110,6 +103,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="base seed of learners and mu episodes")
     parser.add_argument("--eval-seed", type=int, default=1_000_000, help="first held-out evaluation seed")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
+    parser.add_argument("--workers", type=int, default=1, help="processes running the mu episodes")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -136,9 +130,11 @@ def run(args: argparse.Namespace) -> int:
         f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}); {len(data)} transitions; maps {', '.join(maps)}"
     )
 
-    envs = {name: make_env(env_config, name) for name in maps}
+    from sb3_slamirl.episodes import EpisodePool
+
+    env = make_env(env_config, maps[0])  # the learners' spaces; the episodes run in the pool's envs
+    pool = EpisodePool(args.workers)
     try:
-        env = envs[maps[0]]
         if args.learner == "tabular":
             learner: Any = OfflineTabularLearner(
                 env,
@@ -171,13 +167,13 @@ def run(args: argparse.Namespace) -> int:
                 f"[{time.perf_counter() - start:.0f} s]"
             )
 
-        estimator = MultiMapEstimator(envs, maps, gamma)
+        estimator = MultiMapEstimator(pool, env_config, maps, gamma)
         irl = MaxMarginIRL(learner, env, mu_expert, config, run_dir=args.out, on_iteration=show, estimator=estimator)
         with console.status("IRL running (learning, then measuring mu with the tracker in the loop)"):
             result = irl.run(resume=args.resume)
     finally:
-        for env in envs.values():
-            env.close()
+        pool.close()
+        env.close()
 
     seconds = time.perf_counter() - start
     console.print(f"stopped: {result.stop_reason} after {result.n_iterations} iterations, {seconds:.0f} s")

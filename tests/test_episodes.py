@@ -1,0 +1,34 @@
+import numpy as np
+import pytest
+
+from sb3_slamirl.envs import ActiveSlamEnv
+from sb3_slamirl.episodes import EpisodePool, portable, spread
+from sb3_slamirl.policies import TabularQ
+
+CONFIG = {"width": 160, "height": 120, "frames_per_step": 2, "max_steps": 3}
+
+
+def test_spread_cycles_maps_with_consecutive_seeds():
+    assert spread(["a", "b"], 3, seed=7) == [("a", 7), ("b", 8), ("a", 9)]
+    with pytest.raises(ValueError, match="no maps"):
+        spread([], 1, 0)
+    with pytest.raises(ValueError, match="workers must be at least 1, got 0"):
+        EpisodePool(0)
+
+
+def test_two_workers_give_the_episodes_of_one_process():
+    env = ActiveSlamEnv("map1", **CONFIG)
+    # An untrained table explores with its own seeded RNG: the zip sent to workers must carry everything.
+    model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
+    env.close()
+    episodes = spread(["map1", "map2"], 2, seed=5)
+    with EpisodePool(1) as pool:
+        local = pool.expectations(model, CONFIG, episodes, gamma=0.9)
+    finished = []
+    with EpisodePool(2) as pool:
+        parallel = pool.expectations(model, CONFIG, episodes, 0.9, on_result=lambda i, _: finished.append(i))
+    assert sorted(finished) == [0, 1]
+    for a, b in zip(local, parallel):
+        np.testing.assert_array_equal(a.lengths, b.lengths)
+        np.testing.assert_allclose(a.episode_mus, b.episode_mus)
+    assert portable(model)[0] == portable(model)[0], "equal models must share a cache key"

@@ -1,0 +1,33 @@
+"""The whole pipeline at a toy scale: every stage runs for real, in this process, and the report is written."""
+
+from sb3_slamirl.io import read_json
+from sb3_slamirl.reproduce import Profile, Reproduction
+
+TINY = Profile(
+    n_transitions=20,
+    width=160,
+    height=120,
+    collect_maps=("map1",),
+    max_steps=8,
+    expert_episodes=1,
+    irl_iterations=1,
+    irl_episodes=1,
+    irl_eval_episodes=0,
+    eval_episodes=1,
+    nav_maps=("map2",),
+    nav_runs=1,
+)
+
+
+def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
+    report = Reproduction(tmp_path, TINY, workers=1, label="tiny").run()
+    text = report.read_text()
+    for heading in ("## Table 2", "## Fig. 3", "## Table 3"):
+        assert heading in text
+    assert "Profile: **tiny**" in text
+    runs = sorted(p.name for p in (tmp_path / "navigate").glob("*.json"))
+    assert runs == ["map2_irl_seed0.json", "map2_regular_seed0.json", "map2_rl_seed0.json"]
+    assert read_json(tmp_path / "navigate" / "map2_rl_seed0.json")["planner"] == "rl"
+    again = Reproduction(tmp_path, TINY, workers=1, label="tiny")
+    again.run()
+    assert again.reused == ["collect", "expert", "irl", "evaluate", "navigate"]
