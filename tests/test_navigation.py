@@ -130,15 +130,29 @@ def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe(table_one_
     assert not decision.safe and decision.preferred != decision.action
     assert ACTIONS.directions[decision.preferred] == 1
     assert ACTIONS.directions[decision.action] == -1 and abs(ACTIONS.turns_deg[decision.action]) < 12.0
-    # It is the best aligned of the safe actions.
-    costs = planner.follower.costs(pose)
-    safe = [a for a in range(74) if row[fold.action(a)] >= -0.2]
-    assert decision.action == min(safe, key=lambda a: costs[a])
+    # It is the best aligned of the safe actions, planned with safe actions for the steps after it too.
+    is_safe = np.array([row[fold.action(a)] >= -0.2 for a in range(74)])
+    costs = planner.follower.costs(pose, is_safe, planner.detour_horizon)
+    assert decision.action == min(np.flatnonzero(is_safe), key=lambda a: costs[a])
     assert decision.q_value == 0.5
     # With the preferred action safe, it simply follows the path.
     row[:] = 1.0
     decision = planner.act(obs, pose)
     assert decision.safe and decision.action == decision.preferred
+
+
+def test_looking_further_with_fewer_allowed_actions_never_costs_less() -> None:
+    spec = _two_rooms()
+    path = plan_path(spec, (1.0, 1.0), (8.0, 5.0))
+    follower = WaypointFollower(path, ACTIONS, 1.0, spec)
+    pose = np.array([1.0, 1.0, 0.0])
+    gentle = np.abs(ACTIONS.turns_deg) <= 6.0
+    for horizon in (2, 3):
+        free = follower.costs(pose, horizon=horizon)
+        assert np.all(follower.costs(pose, gentle, horizon) >= free - 1e-12)
+        np.testing.assert_array_equal(follower.costs(pose, np.ones(74, bool), horizon), free)
+    with pytest.raises(ValueError, match="horizon must be at least 1, got 0"):
+        follower.costs(pose, horizon=0)
 
 
 def test_threshold_separates_synthetic_failures() -> None:

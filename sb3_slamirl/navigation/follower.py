@@ -198,37 +198,50 @@ class WaypointFollower:
         u /= max(float(np.hypot(*u)), 1e-9)
         self.bumps.append((float(pose[0]), float(pose[1]), float(u[0]), float(u[1])))
 
-    def costs(self, pose: np.ndarray) -> np.ndarray:
+    def costs(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
         """Cost of each action from ``pose``: lower is better aligned with the path.
 
-        The cost looks two steps ahead: this step's cost towards the look-ahead point plus the
-        best next step's cost towards the point one look-ahead further. With at most 27° of turn
-        per metre, that is what lets the robot set up a sharp corner, or back up and turn, instead
-        of driving greedily into the wall. An action that reaches the goal radius costs its
-        distance to the goal alone.
+        The cost looks ``horizon`` steps ahead: this step's cost towards the look-ahead point plus,
+        for each later step ``k``, the best continuation's cost towards the point ``k`` look-aheads
+        along. With at most 27° of turn per metre, that is what lets the robot set up a sharp
+        corner, or back up and turn, instead of driving greedily into the wall. An action that
+        reaches the goal radius costs its distance to the goal alone.
 
         :param pose: believed ``(x, y, yaw_rad)``.
+        :param allowed: boolean mask of the actions the later steps may take (default: all), e.g.
+            the SLAM-safe ones, so that a detour is planned with the motions the robot will use.
+        :param horizon: steps looked ahead, at least 1.
         :return: shape ``(n_actions,)``.
         """
+        if horizon < 1:
+            raise ValueError(f"horizon must be at least 1, got {horizon}")
         pose = np.asarray(pose, dtype=float)
-        point1, tangent1 = self.target(pose, 1.0)
-        point2, tangent2 = self.target(pose, 2.0)
-        first, cost1 = self._step_cost(pose, point1, tangent1)
-        _, cost2 = self._step_cost(first, point2, tangent2)
-        cost2 = cost2.min(axis=1)
-        cost = cost1 + cost2
+        targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
+        first, cost1 = self._step_cost(pose, *targets[0])
+        keep = np.ones(len(self.actions), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+        cost = cost1 + (self._continuation_cost(first, targets[1:], keep) if horizon > 1 else 0.0)
         goal = self.path.goal
         reached = np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < self.goal_radius
         reached &= cost1 < _COLLISION_PENALTY
         cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
         return cost
 
-    def ranked(self, pose: np.ndarray) -> np.ndarray:
+    def _continuation_cost(self, poses: np.ndarray, targets: list, allowed: np.ndarray) -> np.ndarray:
+        """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), taking ``allowed`` actions."""
+        nxt, cost = self._step_cost(poses, *targets[0])
+        nxt, cost = nxt[:, allowed], cost[:, allowed]
+        if len(targets) > 1:
+            cost = cost + self._continuation_cost(nxt.reshape(-1, 3), targets[1:], allowed).reshape(cost.shape)
+        return cost.min(axis=1)
+
+    def ranked(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
         """Action indices from best to worst aligned with the path.
 
         :param pose: believed ``(x, y, yaw_rad)``.
+        :param allowed: see :meth:`costs`.
+        :param horizon: see :meth:`costs`.
         """
-        return np.argsort(self.costs(pose), kind="stable")
+        return np.argsort(self.costs(pose, allowed, horizon), kind="stable")
 
     def best(self, pose: np.ndarray) -> int:
         """The best-aligned action.

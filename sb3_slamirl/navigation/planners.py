@@ -157,6 +157,7 @@ class SlamSafePlanner(RegularPlanner):
     :param name: planner label, e.g. ``"rl"`` or ``"irl"``.
     :param waypoint_spacing: distance between waypoints on the path, metres.
     :param heading_weight: see :class:`WaypointFollower`.
+    :param detour_horizon: steps a detour looks ahead, every one of them a safe action.
     """
 
     def __init__(
@@ -172,6 +173,7 @@ class SlamSafePlanner(RegularPlanner):
         name: str = "slam-safe",
         waypoint_spacing: float = 0.5,
         heading_weight: float = 0.5,
+        detour_horizon: int = 3,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
         if not np.isfinite(threshold):
@@ -179,6 +181,7 @@ class SlamSafePlanner(RegularPlanner):
         self.model = model
         self.threshold = float(threshold)
         self.replan_distance = replan_distance
+        self.detour_horizon = detour_horizon
         self.name = name
         self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
@@ -216,20 +219,24 @@ class SlamSafePlanner(RegularPlanner):
         ranked = self.follower.ranked(pose)
         q = self.action_q(observation)
         preferred = int(ranked[0])
-        if q[preferred] >= self.threshold:
-            self._last = (np.asarray(pose, dtype=float).copy(), preferred)
-            return Decision(preferred, preferred, True, "follow path", float(q[preferred]), replanned)
-        safe = ranked[q[ranked] >= self.threshold]
-        self._detoured = True
-        if len(safe):
-            action = int(safe[0])
-            d, turn = self.actions.directions[action], self.actions.turns_deg[action]
-            reason = (
-                f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour "
-                f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
-            )
-        else:
+        is_safe = q >= self.threshold
+        preferred_safe = bool(is_safe[preferred])
+        if not is_safe.any():
             action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
             reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
+        else:
+            # Plan as if every later step must be safe too: a path-following action whose plan needs a
+            # motion the robot will refuse (a sharp turn ahead) leads to that refusal, and to oscillation.
+            detours = self.follower.ranked(pose, is_safe, self.detour_horizon)
+            action = int(detours[is_safe[detours]][0])
+            d, turn = self.actions.directions[action], self.actions.turns_deg[action]
+            motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
+            if action == preferred:
+                reason = "follow path"
+            elif preferred_safe:
+                reason = f"the path ahead needs unsafe motions; safe plan {motion}"
+            else:
+                reason = f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
+        self._detoured = action != preferred
         self._last = (np.asarray(pose, dtype=float).copy(), action)
-        return Decision(action, preferred, False, reason, float(q[action]), replanned)
+        return Decision(action, preferred, preferred_safe, reason, float(q[action]), replanned)
