@@ -90,7 +90,7 @@ FULL = Profile(  # every stage at the paper's episode counts, sized to finish in
 )
 QUICK = (
     Profile(  # a few minutes; 320×240 still: at 160×120 the tracker loses straight, careful motion within a few steps
-        n_transitions=600,
+        n_transitions=240,
         width=320,
         height=240,
         collect_maps=("map1", "map2"),
@@ -305,7 +305,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile",
         choices=tuple(PROFILES),
         default="full",
-        help="quick: minutes, 600 transitions; full: about 1.5 h on 2 cores, 4,000 transitions; "
+        help="quick: minutes, 240 transitions; full: about 1.5 h on 2 cores, 4,000 transitions; "
         "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")

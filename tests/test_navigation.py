@@ -155,6 +155,24 @@ def test_looking_further_with_fewer_allowed_actions_never_costs_less() -> None:
         follower.costs(pose, horizon=0)
 
 
+def test_slam_safe_planner_breaks_a_loop_by_trying_another_move(table_one_model: TabularQ) -> None:
+    spec = MapSpec("open", [], (0.0, 10.0, 0.0, 4.0))
+    fold = TableOneDiscretizer()
+    obs = np.zeros(14, dtype=np.float32)
+    table_one_model.q_table[0, :] = 1.0  # everything safe: the first choice is the path's
+    planner = SlamSafePlanner(spec, (9.0, 2.0), ACTIONS, 1.0, table_one_model, fold, threshold=-0.2)
+    here = np.array([3.0, 2.0, 0.0])
+    first = planner.act(obs, here)
+    assert first.safe and first.reason == "follow path"
+    elsewhere = planner.act(obs, np.array([6.0, 2.0, 0.0]))
+    assert elsewhere.reason == "follow path", "a move made far away is no reason to avoid one here"
+    # Back where it was, with the same view: repeating the move that led into the loop costs extra.
+    again = planner.act(obs, here + np.array([0.1, 0.0, 0.05]))
+    assert again.action != first.action
+    d, turn = ACTIONS.directions, ACTIONS.turns_deg
+    assert d[again.action] != d[first.action] or abs(turn[again.action] - turn[first.action]) > 4.5
+
+
 def test_threshold_separates_synthetic_failures() -> None:
     rng = np.random.default_rng(0)
     q = np.concatenate([rng.normal(0.5, 0.2, 900), rng.normal(-0.6, 0.2, 100)])

@@ -9,6 +9,7 @@ it more than ``replan_distance`` from the path, it replans from where it believe
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -20,6 +21,10 @@ from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 
 _BUMPED = OBSERVATION_NAMES.index("bumped")
+_REVISIT_M = 0.35  # a decision this close to an earlier one, ...
+_REVISIT_YAW = math.radians(20.0)  # ... and this close in heading, is made from the same place
+_SIMILAR_TURN_DEG = 4.5  # moves in the same direction whose turns differ this little count as the same move
+_REPEAT_PENALTY_M = 2.0  # metres of path cost per earlier visit: more than look-ahead costs usually differ
 
 
 class QModel(Protocol):
@@ -186,6 +191,27 @@ class SlamSafePlanner(RegularPlanner):
         self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
         self._detoured = False
+        self._moves: list[tuple[float, float, float, int]] = []  # (x, y, yaw, action) of every decision
+
+    def _repeat_penalty(self, pose: np.ndarray) -> np.ndarray:
+        """Cost added to moves already made from about here (and to moves like them), once per earlier visit.
+
+        Back at a pose it left before, the robot is in a loop: with the look-ahead's ranking unchanged
+        it would shuttle between the same two poses until the run counts as stuck. Penalising the
+        moves that closed the loop makes it try the next-best safe plan instead.
+        """
+        penalty = np.zeros(len(self.actions))
+        for x, y, yaw, action in self._moves:
+            if (
+                math.hypot(pose[0] - x, pose[1] - y) > _REVISIT_M
+                or abs(math.remainder(pose[2] - yaw, math.tau)) > _REVISIT_YAW
+            ):
+                continue
+            similar = (self.actions.directions == self.actions.directions[action]) & (
+                np.abs(self.actions.turns_deg - self.actions.turns_deg[action]) <= _SIMILAR_TURN_DEG
+            )
+            penalty[similar] += _REPEAT_PENALTY_M
+        return penalty
 
     def action_q(self, observation: np.ndarray) -> np.ndarray:
         """Q(current state, a) for every env action ``a``.
@@ -227,7 +253,8 @@ class SlamSafePlanner(RegularPlanner):
         else:
             # Plan as if every later step must be safe too: a path-following action whose plan needs a
             # motion the robot will refuse (a sharp turn ahead) leads to that refusal, and to oscillation.
-            detours = self.follower.ranked(pose, is_safe, self.detour_horizon)
+            costs = self.follower.costs(pose, is_safe, self.detour_horizon) + self._repeat_penalty(pose)
+            detours = np.argsort(costs, kind="stable")
             action = int(detours[is_safe[detours]][0])
             d, turn = self.actions.directions[action], self.actions.turns_deg[action]
             motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
@@ -239,4 +266,5 @@ class SlamSafePlanner(RegularPlanner):
                 reason = f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
         self._detoured = action != preferred
         self._last = (np.asarray(pose, dtype=float).copy(), action)
+        self._moves.append((*self._last[0], action))
         return Decision(action, preferred, preferred_safe, reason, float(q[action]), replanned)

@@ -1,0 +1,67 @@
+"""Benchmark: seeded episodes through EpisodePool with 1 and with 2 worker processes.
+
+Every stage after the collection (μ_E, IRL's μ estimates, Fig. 3, Table 3) runs its episodes this
+way, so this ratio is what ``--workers 2`` buys them. Both runs play the same episodes (same maps,
+seeds and policy) and the script checks that they give the same lengths. Worker start-up and env
+construction are included, as a stage pays them once. The target is 1.8× on 2 free cores; other
+load on the machine lowers it, so the load average is printed too.
+
+    python scripts/bench_episodes.py                  # 8 episodes of up to 20 steps at 320x240
+    python scripts/bench_episodes.py --episodes 4 --max-steps 10
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from sb3_slamirl.envs import ActiveSlamEnv
+from sb3_slamirl.episodes import EpisodePool, spread
+from sb3_slamirl.irl import RandomPolicy
+
+
+class GentlePolicy(RandomPolicy):
+    """Random gentle turns (|Δθ| ≤ 3°), mostly backward: episodes last, as a learnt agent's do."""
+
+    def predict(self, observation, state=None, episode_start=None, deterministic=False):
+        direction = -1 if self.action_space.np_random.random() < 0.9 else 1
+        turn = float(self.action_space.np_random.choice([-3.0, -1.5, 0.0, 1.5, 3.0]))
+        return np.asarray(ActiveSlamEnv.encode_action(direction, turn)), None
+
+
+def timed(workers: int, policy: RandomPolicy, config: dict, episodes: list) -> tuple[float, list[int]]:
+    start = time.perf_counter()
+    with EpisodePool(workers) as pool:
+        parts = pool.expectations(policy, config, episodes, gamma=0.9)
+    return time.perf_counter() - start, [int(p.lengths[0]) for p in parts]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--episodes", type=int, default=8, help="episodes per run")
+    parser.add_argument("--max-steps", type=int, default=20, help="step cap per episode")
+    parser.add_argument("--width", type=int, default=320, help="image width")
+    parser.add_argument("--height", type=int, default=240, help="image height")
+    args = parser.parse_args()
+
+    config = {"width": args.width, "height": args.height, "max_steps": args.max_steps}
+    probe = ActiveSlamEnv("map1", width=64, height=48)
+    policy = GentlePolicy(probe.observation_space, probe.action_space, seed=0)
+    probe.close()
+    episodes = spread(["map1", "map2", "map3", "map4"], args.episodes, seed=0)
+    one, lengths_one = timed(1, policy, config, episodes)
+    two, lengths_two = timed(2, policy, config, episodes)
+    if lengths_one != lengths_two:
+        raise SystemExit(f"the pool changed the episodes: {lengths_one} with 1 worker, {lengths_two} with 2")
+    steps = sum(lengths_one)
+    print(f"{args.episodes} episodes, {steps} steps at {args.width}x{args.height} (lengths {lengths_one})")
+    print(f"1 worker:  {one:.1f} s ({steps / one:.2f} steps/s)")
+    print(f"2 workers: {two:.1f} s ({steps / two:.2f} steps/s)")
+    print(f"speed-up {one / two:.2f}x (target 1.8x); load average {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    main()
