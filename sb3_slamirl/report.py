@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from scipy.stats import binomtest
+from scipy.stats import binomtest, fisher_exact
 
 from sb3_slamirl.io import atomic_path, read_json
 
@@ -90,7 +90,7 @@ def table3_markdown(rows: list[dict[str, Any]]) -> str:
 
 
 def comparisons(rows: list[dict[str, Any]]) -> list[str]:
-    """Plain statements of where the SLAM-safe planners did and did not beat the regular one."""
+    """Plain statements of where the SLAM-safe planners did and did not beat the regular one, with a Fisher test."""
     by_map: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
     for r in rows:
         by_map[r["map"]][r["planner"]] = r
@@ -103,10 +103,14 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
                 continue
             diff = safe["rate"] - regular["rate"]
             verdict = "beat" if diff > 0 else ("tied with" if diff == 0 else "did worse than")
-            lines.append(
-                f"- {map_name}: the {name.upper()} SLAM-safe planner {verdict} the regular planner "
-                f"({100 * safe['rate']:.0f} % vs {100 * regular['rate']:.0f} %)."
-            )
+            rates = f"{100 * safe['rate']:.0f} % vs {100 * regular['rate']:.0f} %"
+            if diff != 0:
+                # Small run counts: a point difference alone would overstate it.
+                table = [[safe["success"], safe["failures"]], [regular["success"], regular["failures"]]]
+                p_value = float(fisher_exact(table).pvalue)
+                significance = "significant" if p_value < 0.05 else "not significant"
+                rates += f"; Fisher's exact test p = {p_value:.2f}, {significance} at the 5 % level"
+            lines.append(f"- {map_name}: the {name.upper()} SLAM-safe planner {verdict} the regular planner ({rates}).")
     return lines
 
 
@@ -133,7 +137,9 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
         "",
         "Stages reused from earlier runs: " + (", ".join(reproduction.reused) if reproduction.reused else "none") + ".",
         "",
-        "Wall time per stage (s): "
+        "Wall time spent computing each stage, summed over every invocation that computed it (s): "
+        + ", ".join(f"{name} {seconds:.0f}" for name, seconds in reproduction.compute_seconds.items())
+        + f", total {sum(reproduction.compute_seconds.values()):.0f}. This invocation: "
         + ", ".join(f"{name} {seconds:.0f}" for name, seconds in reproduction.timings.items())
         + ".",
         "",

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -171,7 +172,8 @@ class Reproduction:
         self.workers = workers
         self.seed = seed
         self.reused: list[str] = []
-        self.timings: dict[str, float] = {}
+        self.timings: dict[str, float] = {}  # this invocation's seconds per stage
+        self.compute_seconds: dict[str, float] = {}  # seconds spent computing each stage, over all invocations
 
     @property
     def data_dir(self) -> Path:
@@ -193,6 +195,24 @@ class Reproduction:
     def nav_dir(self) -> Path:
         return self.out / "navigate"
 
+    @property
+    def compute_seconds_path(self) -> Path:
+        return self.out / "stage_seconds.json"
+
+    def _load_compute_seconds(self) -> None:
+        path = self.compute_seconds_path
+        self.compute_seconds = {}
+        if path.is_file():
+            try:
+                self.compute_seconds = {k: float(v) for k, v in read_json(path, "stage times").items()}
+            except (ValueError, AttributeError) as err:  # only the report's cost line depends on it
+                warnings.warn(f"ignoring unreadable stage times {path}: {err}", stacklevel=2)
+
+    def _add_compute_seconds(self, name: str, seconds: float) -> None:
+        """Add to the stage's computing time, so that a resumed or reused stage still reports its cost."""
+        self.compute_seconds[name] = self.compute_seconds.get(name, 0.0) + seconds
+        write_json(self.compute_seconds_path, self.compute_seconds)
+
     def _stage(self, name: str, done: bool, argv: list[str]) -> None:
         start = time.perf_counter()
         if done:
@@ -202,6 +222,8 @@ class Reproduction:
             print(f"[reproduce] {name}: slamirl {name} {' '.join(argv)}", flush=True)
             run_subcommand(name, argv)
         self.timings[name] = time.perf_counter() - start
+        if not done:
+            self._add_compute_seconds(name, self.timings[name])
 
     def collect(self) -> None:
         p = self.profile
@@ -280,6 +302,8 @@ class Reproduction:
         elif n_reused:
             self.reused.append(f"navigate ({n_reused} of {len(runs)} runs)")
         self.timings["navigate"] = time.perf_counter() - start
+        if todo:
+            self._add_compute_seconds("navigate", self.timings["navigate"])
         return [read_json(path) for path in paths]
 
     def run(self) -> Path:
@@ -287,6 +311,7 @@ class Reproduction:
         start = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(self.out / "profile.json", asdict(self.profile))
+        self._load_compute_seconds()
         self.collect()
         self.expert()
         self.irl()

@@ -37,8 +37,15 @@ def test_table3_counts_rates_and_reasons():
     assert rows[("map1", "irl")]["paper_rate"] == 100
     assert "| map1 | irl | 2 | 2 | 0 | 100 |" in table3_markdown(list(rows.values()))
     assert comparisons(list(rows.values())) == [
-        "- map1: the IRL SLAM-safe planner beat the regular planner (100 % vs 50 %)."
+        "- map1: the IRL SLAM-safe planner beat the regular planner "
+        "(100 % vs 50 %; Fisher's exact test p = 1.00, not significant at the 5 % level)."
     ]
+
+
+def test_comparisons_call_a_clear_difference_significant():
+    results = [_result("map1", "regular", False, "SLAM lost")] * 10 + [_result("map1", "rl", True, "goal reached")] * 10
+    (line,) = comparisons(table3(results))
+    assert "beat the regular planner (100 % vs 0 %; Fisher's exact test p = 0.00, significant" in line
 
 
 def test_reproduce_refuses_a_folder_made_with_other_settings(tmp_path):

@@ -31,3 +31,8 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     again = Reproduction(tmp_path, TINY, workers=1, label="tiny")
     again.run()
     assert again.reused == ["collect", "expert", "irl", "evaluate", "navigate"]
+    # The stages' computing times survive the reuse, so the second report still states their cost.
+    first = read_json(tmp_path / "stage_seconds.json")
+    assert set(first) == {"collect", "expert", "irl", "evaluate", "navigate"} and min(first.values()) > 0
+    assert again.compute_seconds == first
+    assert f"collect {first['collect']:.0f}" in (tmp_path / "report.md").read_text()
