@@ -30,7 +30,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 bench: $(STAMP)
-	for b in scripts/bench_*.py; do $(BIN)/python $$b || exit 1; done
+	for b in scripts/bench_*.py; do [ $$b = scripts/bench_navigation.py ] || $(BIN)/python $$b || exit 1; done
+	@# The decision benchmark needs learnt models: those of the full reproduction.
+	if [ -f logs/full/irl/summary.json ]; then $(BIN)/python scripts/bench_navigation.py; \
+	else echo "bench_navigation.py skipped: run slamirl reproduce --profile full --out logs/full first"; fi
 
 clean:
 	rm -rf $(VENV) build *.egg-info
