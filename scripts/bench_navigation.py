@@ -50,6 +50,7 @@ def main() -> None:
     data = args.root / "data"
     best_irl = read_json(args.root / "irl" / "summary.json", "IRL summary (run `slamirl reproduce`)")["best_model"]
     models = {"rl": load_model("rl", args.root / "expert" / "expert.zip"), "irl": load_model("irl", best_irl)}
+    thresholds = {name: load_threshold(model, model.discretizer, data).threshold for name, model in models.items()}
     print(f"models of {args.root}; median of {args.repeats} decisions; load average {os.getloadavg()[0]:.2f}")
     for map_name in ("map1", "map2", "map3", "map4"):
         spec = make_map(map_name)
@@ -64,7 +65,7 @@ def main() -> None:
             regular = median_ms(partial(RegularPlanner, spec, goal, actions, step), observation, pose, args.repeats)
             line = f"{map_name}: regular {regular:.0f} ms"
             for name, model in models.items():
-                threshold = load_threshold(model, discretizer, data).threshold
+                threshold = thresholds[name]
                 q = model.q_values(discretizer.state(observation))
                 n_safe = sum(q[discretizer.action(a)] >= threshold for a in range(len(actions)))
                 make = partial(SlamSafePlanner, spec, goal, actions, step, model, discretizer, threshold, name=name)
