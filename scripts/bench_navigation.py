@@ -65,10 +65,8 @@ def main() -> None:
             regular = median_ms(partial(RegularPlanner, spec, goal, actions, step), observation, pose, args.repeats)
             line = f"{map_name}: regular {regular:.0f} ms"
             for name, model in models.items():
-                threshold = thresholds[name]
-                q = model.q_values(discretizer.state(observation))
-                n_safe = sum(q[discretizer.action(a)] >= threshold for a in range(len(actions)))
-                make = partial(SlamSafePlanner, spec, goal, actions, step, model, discretizer, threshold, name=name)
+                make = partial(SlamSafePlanner, spec, goal, actions, step, model, discretizer, thresholds[name])
+                n_safe = int((make().action_q(observation) >= thresholds[name]).sum())
                 safe = median_ms(make, observation, pose, args.repeats)
                 line += f", {name} SLAM-safe {safe:.0f} ms ({n_safe}/{len(actions)} safe, {safe / regular:.0f}x)"
             print(line)
