@@ -8,7 +8,8 @@ bottom-right cell, avoiding trap cells. Each step emits ``info["features"]`` in 
 - ``bump``: 1 when the move hits the border and the agent stays put;
 - ``step``: 1 on every step, so its discounted sum encodes the episode length.
 
-The env's reward is ``TRUE_WEIGHTS · φ``, so IRL can be checked against known weights. The
+The env's reward is ``true_weights · φ`` (by default :attr:`FeatureGridWorld.TRUE_WEIGHTS`), so
+IRL can be checked against known weights, and against several true rewards. The
 observation is the cell index, ``Discrete(size * size)``, so ``TabularQ`` works on it directly.
 With ``slip > 0`` a move goes in a uniformly random direction with that probability, drawn
 from ``np_random``.
@@ -16,6 +17,7 @@ from ``np_random``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -33,12 +35,14 @@ class FeatureGridWorld(gym.Env):
     :param slip: probability that a move goes in a random direction.
     :param traps: (row, col) trap cells; None puts traps on the middle row, leaving its first and
         last cells open, so that the safe path is a detour.
+    :param true_weights: the weights of the env's reward, one per feature; None uses
+        :attr:`TRUE_WEIGHTS`.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
     feature_names: tuple[str, ...] = ("goal", "trap", "bump", "step")
     TRUE_WEIGHTS = np.array([1.0, -1.0, -0.2, -0.05])
-    """Weights of the env's reward, in the order of :attr:`feature_names`."""
+    """Default weights of the env's reward, in the order of :attr:`feature_names`."""
 
     def __init__(
         self,
@@ -46,6 +50,7 @@ class FeatureGridWorld(gym.Env):
         max_steps: int = 50,
         slip: float = 0.0,
         traps: list[tuple[int, int]] | None = None,
+        true_weights: Sequence[float] | None = None,
     ) -> None:
         if size < 3:
             raise ValueError(f"size must be at least 3, got {size}")
@@ -54,6 +59,13 @@ class FeatureGridWorld(gym.Env):
         if max_steps < 1:
             raise ValueError(f"max_steps must be at least 1, got {max_steps}")
         self.size, self.max_steps, self.slip = size, max_steps, slip
+        weights = self.TRUE_WEIGHTS if true_weights is None else np.array(true_weights, dtype=np.float64)
+        if weights.shape != (len(self.feature_names),) or not np.all(np.isfinite(weights)):
+            raise ValueError(
+                f"true_weights must be {len(self.feature_names)} finite numbers for {self.feature_names}, "
+                f"got {true_weights!r}"
+            )
+        self.true_weights = weights
         self.start, self.goal = (0, 0), (size - 1, size - 1)
         if traps is None:
             middle = size // 2
@@ -90,4 +102,4 @@ class FeatureGridWorld(gym.Env):
         terminated = at_goal or in_trap
         truncated = not terminated and self._steps >= self.max_steps
         info = {"features": features}
-        return self._obs(), float(features @ self.TRUE_WEIGHTS), terminated, truncated, info
+        return self._obs(), float(features @ self.true_weights), terminated, truncated, info

@@ -1,6 +1,6 @@
 """SB3-compatible learners: tabular Q-learning (algorithm module + policies module, as in sb3-contrib)."""
 
 from sb3_slamirl.policies.policies import TabularPolicy
-from sb3_slamirl.policies.tabular_q import DiscretizedEnv, OfflineReport, TabularQ, check_reward_weights
+from sb3_slamirl.policies.tabular_q import DiscretizedEnv, OfflineReport, TabularQ
 
-__all__ = ["DiscretizedEnv", "OfflineReport", "TabularPolicy", "TabularQ", "check_reward_weights"]
+__all__ = ["DiscretizedEnv", "OfflineReport", "TabularPolicy", "TabularQ"]

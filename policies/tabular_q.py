@@ -4,6 +4,10 @@ The paper (sections 3.4 and 4.1) learns an 800-entry Q table offline from about 
 logged by a random policy, fills rarely visited entries by SGD regression initialised with the
 immediate rewards, and runs the result ε-greedy with 95 % exploitation. ``TabularQ`` does all of
 that on any env with ``Discrete`` spaces, and on ActiveSlam through the Table 1 discretiser.
+
+The learner knows nothing of SLAM: ``learn_offline`` takes its rewards, and how a terminated
+transition is treated (the end of the return, or the entry to an absorbing state), from its caller
+(``sb3_slamirl.expert`` for Algorithm 2, ``sb3_slamirl.irl`` for ``w · φ``).
 """
 
 from __future__ import annotations
@@ -28,7 +32,6 @@ from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedul
 from stable_baselines3.common.utils import safe_mean
 from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
-from sb3_slamirl.features import FEATURE_NAMES, expert_reward_from_features
 from sb3_slamirl.io import atomic_path
 from sb3_slamirl.policies.policies import TabularPolicy
 
@@ -77,8 +80,8 @@ class TabularQ(BaseAlgorithm):
     """Q-learning with a lookup table, equation (6) of the paper.
 
     On ActiveSlam (an env whose ``unwrapped`` has ``tabular_discretizer``) the env is wrapped in
-    ``sb3_slamirl.envs.tabular.TableOneWrapper`` so the table has Table 1's 20 ΔFOV states × 40
-    (direction × |Δθ|) actions. A left and a right turn of the same size share a column: the
+    :class:`DiscretizedEnv` so the table has Table 1's 20 ΔFOV states × 40 (direction × |Δθ|)
+    actions. A left and a right turn of the same size share a column: the
     wrapper draws the sign of the turn from the env's ``np_random``, and :meth:`predict` on a raw
     ActiveSlam observation does the same from the model's own generator. Every method also
     accepts raw env observations (``Box``) and then answers in env actions.
@@ -369,13 +372,12 @@ class TabularQ(BaseAlgorithm):
     def learn_offline(
         self,
         dataset: Any,
-        reward_weights: np.ndarray | None = None,
-        rewards: np.ndarray | None = None,
+        rewards: Any,
         n_sweeps: int = 300,
         min_visits: int = 5,
         learning_rate: float = 1.0,
         tol: float = 1e-9,
-        absorbing_features: np.ndarray | None = None,
+        absorbing_reward: float | None = None,
         fill: bool = True,
         reset: bool = True,
     ) -> OfflineReport:
@@ -393,17 +395,17 @@ class TabularQ(BaseAlgorithm):
         immediate-reward model alone when no entry is well visited).
 
         :param dataset: an object or mapping with ``observations``, ``actions``,
-            ``next_observations``, ``terminations`` and (unless ``rewards`` is given) ``features``
-            ``(N, 5)``, e.g. :class:`sb3_slamirl.data.TransitionDataset`. Observations are table
-            states or raw env observations (discretised).
-        :param reward_weights: w of the reward w·φ, one per feature; None means Algorithm 2's reward.
-        :param rewards: per-transition rewards ``(N,)`` to use instead of a reward from the features.
+            ``next_observations`` and ``terminations``, e.g. :class:`sb3_slamirl.data.TransitionDataset`.
+            Observations are table states or raw env observations (discretised).
+        :param rewards: the reward of each transition, shape ``(N,)`` (the caller's reward:
+            Algorithm 2 for the expert, ``w · φ`` for IRL).
         :param n_sweeps: maximum number of sweeps.
         :param min_visits: entries with fewer transitions are rarely visited and filled.
         :param learning_rate: step of each sweep towards the mean TD target, in (0, 1].
         :param tol: stop when no entry changes by more than this in a sweep.
-        :param absorbing_features: φ of an absorbing failure state; when given, a terminated
-            transition bootstraps from its value ``w·φ_abs / (1 − γ)`` instead of 0.
+        :param absorbing_reward: how a terminated transition (a failure) is treated. None: it ends
+            the return (terminal). A float ``r_abs``: it leads to an absorbing state that pays
+            ``r_abs`` at every step, so it bootstraps from ``r_abs / (1 − γ)`` instead of 0.
         :param fill: run the SGD fill.
         :param reset: start from a zero table (False continues from the current one).
         :return: an :class:`OfflineReport`, with the filled entries.
@@ -413,7 +415,7 @@ class TabularQ(BaseAlgorithm):
             raise ValueError(f"n_sweeps and min_visits must be at least 1, got {n_sweeps} and {min_visits}")
         if not 0.0 < learning_rate <= 1.0:
             raise ValueError(f"learning_rate must be in (0, 1], got {learning_rate}")
-        fields = _transition_fields(dataset, need_features=rewards is None)
+        fields = _transition_fields(dataset)
         obs, next_obs = np.asarray(fields["observations"]), np.asarray(fields["next_observations"])
         if obs.shape != next_obs.shape:
             raise ValueError(f"observations {obs.shape} and next_observations {next_obs.shape} differ in shape")
@@ -427,16 +429,18 @@ class TabularQ(BaseAlgorithm):
                 f"dataset fields disagree in length: {n} observations, {len(next_states)} next observations, "
                 f"{len(actions)} actions, {len(terminated)} terminations"
             )
-        step_rewards, weights = self._step_rewards(fields, reward_weights, rewards, n)
+        step_rewards = np.asarray(rewards, dtype=np.float64)
+        if step_rewards.shape != (n,):
+            raise ValueError(f"expected {n} rewards, one per transition, got shape {np.shape(rewards)}")
+        if not np.all(np.isfinite(step_rewards)):
+            raise ValueError("rewards contain NaN or inf (check the dataset's features)")
         terminal_value = 0.0
-        if absorbing_features is not None:
+        if absorbing_reward is not None:
             if self.gamma >= 1.0:
-                raise ValueError("an absorbing failure state needs gamma < 1")
-            if rewards is not None:
-                raise ValueError("absorbing_features needs a reward from features (reward_weights or the expert's)")
-            phi_abs = np.asarray(absorbing_features, dtype=np.float64).reshape(1, -1)
-            r_abs = float(expert_reward_from_features(phi_abs)[0] if weights is None else phi_abs[0] @ weights)
-            terminal_value = r_abs / (1.0 - self.gamma)
+                raise ValueError(f"an absorbing failure state needs gamma < 1, got gamma={self.gamma}")
+            if not np.isfinite(absorbing_reward):
+                raise ValueError(f"absorbing_reward must be finite, got {absorbing_reward}")
+            terminal_value = float(absorbing_reward) / (1.0 - self.gamma)
 
         q = self.q_table
         if reset:
@@ -473,30 +477,6 @@ class TabularQ(BaseAlgorithm):
                 f"{int(filled.sum())} of {q.size} entries filled by SGD, {report.seconds:.3f} s"
             )
         return report
-
-    def _step_rewards(
-        self, fields: Mapping[str, Any], reward_weights: Any, rewards: np.ndarray | None, n: int
-    ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Per-transition rewards, and the checked weights (None for Algorithm 2 or given rewards)."""
-        weights = None
-        if rewards is not None:
-            if reward_weights is not None:
-                raise ValueError("pass reward_weights or rewards, not both")
-            step = np.asarray(rewards, dtype=np.float64).reshape(-1)
-        else:
-            features = np.asarray(fields["features"], dtype=np.float64)
-            if features.ndim != 2:
-                raise ValueError(f"features must have shape (N, k), got {features.shape}")
-            if reward_weights is None:
-                step = expert_reward_from_features(features)
-            else:
-                weights = check_reward_weights(reward_weights, features.shape[1])
-                step = features @ weights
-        if step.shape != (n,):
-            raise ValueError(f"expected {n} rewards, got shape {step.shape}")
-        if not np.all(np.isfinite(step)):
-            raise ValueError("rewards contain non-finite values (check the dataset's features)")
-        return step, weights
 
     def _sgd_fill(self, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray) -> np.ndarray:
         """Set the entries that are not ``reliable`` by SGD regression; return the mask of those set."""
@@ -603,24 +583,8 @@ class TabularQ(BaseAlgorithm):
         return model
 
 
-def check_reward_weights(weights: Any, n_features: int = len(FEATURE_NAMES)) -> np.ndarray:
-    """Reward weights as a float64 vector, one per feature.
-
-    :param weights: the weights.
-    :param n_features: the number of features (5 on ActiveSlam, :data:`FEATURE_NAMES`).
-    :raises ValueError: wrong length or non-finite entries.
-    """
-    w = np.asarray(weights, dtype=np.float64)
-    if w.shape != (n_features,):
-        names = f" for {FEATURE_NAMES}" if n_features == len(FEATURE_NAMES) else ""
-        raise ValueError(f"reward weights must have shape ({n_features},){names}, got {w.shape}")
-    if not np.all(np.isfinite(w)):
-        raise ValueError(f"reward weights must be finite, got {w}")
-    return w
-
-
-def _transition_fields(dataset: Any, need_features: bool) -> dict[str, Any]:
-    names = ["observations", "actions", "next_observations", "terminations"] + (["features"] if need_features else [])
+def _transition_fields(dataset: Any) -> dict[str, Any]:
+    names = ["observations", "actions", "next_observations", "terminations"]
     fields = {}
     for name in names:
         value = dataset.get(name) if isinstance(dataset, Mapping) else getattr(dataset, name, None)
@@ -650,20 +614,12 @@ def _raw_spaces(env: GymEnv) -> tuple[spaces.Space | None, spaces.Space | None]:
 
 
 def _wrap_tabular(env: GymEnv, discretizer: Discretizer) -> GymEnv:
-    """Put a raw env behind the table's spaces; an env that is already tabular is kept.
-
-    The env's own ``TableOneDiscretizer`` uses ``TableOneWrapper``; any other discretiser (with
-    ``n_states`` and ``n_actions``) uses :class:`DiscretizedEnv`.
-    """
+    """Put a raw env behind the table's spaces (:class:`DiscretizedEnv`); an env that is already tabular is kept."""
     if isinstance(env.observation_space, spaces.Discrete):
         return env
     if isinstance(env, VecEnv):
-        raise ValueError("wrap each env in a tabular wrapper (e.g. TableOneWrapper) before vectorising it")
-    from sb3_slamirl.envs.tabular import TableOneDiscretizer, TableOneWrapper
-
+        raise ValueError("wrap each env in a tabular wrapper (e.g. DiscretizedEnv) before vectorising it")
     assert isinstance(env, gym.Env)
-    if type(discretizer) is TableOneDiscretizer:
-        return TableOneWrapper(env)
     return DiscretizedEnv(env, discretizer)
 
 

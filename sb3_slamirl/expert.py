@@ -30,13 +30,19 @@ from typing import Any
 
 import numpy as np
 
+from sb3_slamirl.features import expert_reward_from_features
 from sb3_slamirl.io import write_json
 
 DEFAULT_DATA = Path("logs/data/random")
 DEFAULT_OUT = Path("logs/expert")
 
 ABSORBING_FAILURE_FEATURES = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-"""φ of the absorbing state after a SLAM failure for ``--failure absorbing``: no motion, failed."""
+"""φ of the absorbing state after a SLAM failure for ``--failure absorbing``: no motion, failed.
+
+``slamirl irl`` uses the same state for its learners and its feature expectations."""
+
+FAILURE_MODELS = ("absorbing", "terminal")
+"""How SLAM failure is treated: ``absorbing`` (the default) or ``terminal`` (the end of the return)."""
 
 
 def resolve_dataset(path: str | Path) -> Path:
@@ -88,15 +94,16 @@ def learn_tabular_expert(
     """
     from sb3_slamirl.policies import TabularQ
 
-    if failure not in ("terminal", "absorbing"):
-        raise ValueError(f"failure must be 'terminal' or 'absorbing', got {failure!r}")
+    if failure not in FAILURE_MODELS:
+        raise ValueError(f"failure must be one of {FAILURE_MODELS}, got {failure!r}")
     model = TabularQ("TabularPolicy", env, gamma=gamma, exploration_rate=exploration_rate, seed=seed)
+    absorbing = float(expert_reward_from_features(ABSORBING_FAILURE_FEATURES)) if failure == "absorbing" else None
     report = model.learn_offline(
         data,
-        reward_weights=None,
+        rewards=expert_reward_from_features(data.features),
         n_sweeps=n_sweeps,
         min_visits=min_visits,
-        absorbing_features=ABSORBING_FAILURE_FEATURES if failure == "absorbing" else None,
+        absorbing_reward=absorbing,
     )
     return model, report
 
@@ -123,8 +130,6 @@ def learn_dqn_expert(
     from stable_baselines3 import DQN
     from stable_baselines3.common.logger import configure
     from stable_baselines3.common.utils import polyak_update
-
-    from sb3_slamirl.features import expert_reward_from_features
 
     model = DQN(
         "MlpPolicy",
@@ -195,7 +200,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--min-visits", type=int, default=5, help="entries with fewer visits are SGD-filled (tabular)")
     parser.add_argument(
         "--failure",
-        choices=("terminal", "absorbing"),
+        choices=FAILURE_MODELS,
         default="absorbing",
         help="SLAM failure ends the return, or leads to an absorbing failed state (tabular)",
     )
@@ -277,7 +282,15 @@ def run(args: argparse.Namespace) -> int:
         mu, episode_maps, seeds = measure(model, config, maps, args.episodes, args.gamma, args.seed, args.workers)
         write_json(
             args.out / "mu_expert.json",
-            {**mu.to_dict(), "gamma": args.gamma, "algo": args.algo, "maps": episode_maps, "seeds": seeds},
+            {
+                **mu.to_dict(),
+                "gamma": args.gamma,
+                "algo": args.algo,
+                # the DQN expert's buffer ends the return at failure; slamirl irl learns with the same model
+                "failure": args.failure if args.algo == "tabular" else "terminal",
+                "maps": episode_maps,
+                "seeds": seeds,
+            },
         )
         print(f"mu_E = {np.round(mu.mu, 4).tolist()}; median steps to failure {np.median(mu.lengths):.1f}")
         if args.compare_random:

@@ -74,11 +74,12 @@ def bench_offline(n: int, seed: int) -> None:
     # The real env gives the learner ActiveSlam's spaces and Table 1 discretiser; it is never stepped.
     env = ActiveSlamEnv("map1", width=96, height=72, render_mode=None)
     model = TabularQ("TabularPolicy", env, gamma=0.9, seed=seed)
-    model.learn_offline(data)  # warm-up: first-call costs of numpy and sklearn paths
+    rewards = expert_reward_from_features(data["features"])  # Algorithm 2, as slamirl expert passes it
+    model.learn_offline(data, rewards)  # warm-up: first-call costs of numpy and sklearn paths
     times, cpu = [], []
     for _ in range(3):
         start = time.process_time()
-        report = model.learn_offline(data)
+        report = model.learn_offline(data, rewards)
         cpu.append(time.process_time() - start)
         times.append(report.seconds)
     # CPU time is reported beside wall time: on a shared machine the wall time mostly measures the queue.
@@ -94,7 +95,7 @@ def bench_offline(n: int, seed: int) -> None:
     cells["actions"] = model._actions_to_cells(data["actions"], raw=True)
     sweeps = 20
     start = time.process_time()
-    model.learn_offline(cells, n_sweeps=sweeps, tol=0.0, fill=False)
+    model.learn_offline(cells, rewards, n_sweeps=sweeps, tol=0.0, fill=False)
     vectorised = time.process_time() - start
     vector_q = model.q_table.copy()
     start = time.process_time()

@@ -102,7 +102,8 @@ def main() -> None:
     formats = ["stdout", "csv"] + (["tensorboard"] if importlib.util.find_spec("tensorboard") else [])
     model.set_logger(configure(str(args.log_dir), formats))
 
-    # 4. The IRL callback: μ every --update-every steps, new w, stop when converged.
+    # 4. The IRL callback: μ every --update-every steps, new w, stop when converged; it keeps the
+    #    policy whose μ came nearest μ_E (log_dir/best_model.zip) and puts it back at the end.
     callback = IRLCallback(
         mu_expert,
         eval_env,
@@ -112,17 +113,21 @@ def main() -> None:
         method=args.method,
         epsilon=args.epsilon,
         seed=args.seed,
+        best_model_save_path=args.log_dir,
         verbose=1,
     )
     model.learn(total_timesteps=args.timesteps, callback=callback)
 
-    # 5. The result: the weights and the policy.
+    # 5. The result: the weights and the best policy (restored into model).
     with atomic_path(args.log_dir / "model.zip") as tmp:
         model.save(tmp)
     names = train_env.feature_names or tuple(range(len(mu_expert)))
     print(
         f"{len(callback.history)} weight updates in {time.perf_counter() - start:.1f} s; stop: {callback.stop_reason}"
     )
+    if callback.best is not None:
+        best = callback.best
+        print(f"best policy: measured at {best['timesteps']} steps, |mu - mu_E| = {best['mu_distance']:.4f}")
     if callback.weights is not None:
         print(f"final weights: {dict(zip(names, np.round(callback.weights, 4).tolist()))}")
     print(f"logs and model in {args.log_dir}")

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import warnings
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -12,6 +14,7 @@ import pytest
 from sb3_slamirl import expert
 from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
+from sb3_slamirl.features import expert_reward_from_features
 from sb3_slamirl.policies import TabularQ
 
 CONFIG = CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
@@ -46,7 +49,7 @@ def test_tabular_q_on_active_slam_uses_table_one(collection):
     try:
         model = TabularQ("TabularPolicy", env, seed=0)
         assert model.q_table.shape == (20, 40)
-        report = model.learn_offline(data)
+        report = model.learn_offline(data, rewards=expert_reward_from_features(data.features))
         assert report.n_transitions == 12 and report.filled.any()
         action, _ = model.predict(data.observations[0], deterministic=True)
         assert env.action_space.contains(int(action))
@@ -85,3 +88,45 @@ def test_dqn_option_learns_from_the_logged_buffer(collection):
         assert env.action_space.contains(int(action))
     finally:
         env.close()
+
+
+REFERENCE = Path(__file__).parent / "data" / "expert_table_reference.npz"
+"""The 240 transitions of the quick profile's collection (``slamirl collect -n 240 --maps map1 map2
+--width 320 --height 240 --max-steps 30 --seed 0``) and the Q tables that commit 78daba3, before
+``learn_offline`` took its rewards and failure model from its caller, learnt from them with
+Algorithm 2's reward: ``expert.learn_tabular_expert(data, env, 0.9, 300, 5, 0.05, failure, 0)``
+(``q_absorbing``, ``q_terminal``) and ``learn_offline(data, reward_weights=None, min_visits=1,
+fill=False, absorbing_features=φ_abs or None)`` (``q_*_sweeps``: the sweeps alone, no SGD fill)."""
+
+
+@pytest.fixture(scope="module")
+def reference():
+    with np.load(REFERENCE) as saved:
+        arrays = dict(saved)
+    data = SimpleNamespace(
+        **{k: arrays.pop(k) for k in ("observations", "actions", "next_observations")},
+        terminations=arrays.pop("terminations"),
+        features=arrays.pop("features"),
+    )
+    env = expert.make_env(CollectConfig(maps=("map1", "map2"), width=320, height=240, max_steps=30).to_dict(), "map1")
+    yield data, env, arrays
+    env.close()
+
+
+@pytest.mark.parametrize("failure", ["absorbing", "terminal"])
+def test_offline_learning_with_rewards_passed_in_equals_the_experts_table(reference, failure):
+    data, env, tables = reference
+    assert not np.allclose(tables["q_absorbing"], tables["q_terminal"])  # the failure model matters here
+    model, _ = expert.learn_tabular_expert(data, env, 0.9, 300, 5, 0.05, failure, 0)
+    np.testing.assert_allclose(model.q_table, tables[f"q_{failure}"], rtol=1e-12, atol=1e-9)
+    # the caller's rewards and failure model, straight into TabularQ: Algorithm 2 and its failed, motionless step
+    absorbing = float(expert_reward_from_features(expert.ABSORBING_FAILURE_FEATURES))
+    direct = TabularQ("TabularPolicy", env, gamma=0.9, seed=0)
+    direct.learn_offline(
+        data,
+        rewards=expert_reward_from_features(data.features),
+        absorbing_reward=absorbing if failure == "absorbing" else None,
+        min_visits=1,
+        fill=False,
+    )
+    np.testing.assert_allclose(direct.q_table, tables[f"q_{failure}_sweeps"], rtol=1e-12, atol=1e-9)

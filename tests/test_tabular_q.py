@@ -67,7 +67,9 @@ def chain_transitions(repeats):
     }
 
 
-W_GOAL = np.array([1.0, 0, 0, 0, 0])
+def goal_rewards(data):
+    """The chain's reward: 1 on the step that reaches state 3."""
+    return data["features"][:, 0]
 
 
 def test_online_q_learning_reaches_optimal_q():
@@ -80,7 +82,8 @@ def test_online_q_learning_reaches_optimal_q():
 
 def test_offline_q_learning_reaches_optimal_q():
     model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, seed=0)
-    report = model.learn_offline(chain_transitions(np.full((3, 2), 2)), reward_weights=W_GOAL, min_visits=1)
+    data = chain_transitions(np.full((3, 2), 2))
+    report = model.learn_offline(data, rewards=goal_rewards(data), min_visits=1)
     # Row 3 (terminal) has no transitions: the SGD fill sets it, and nothing else.
     np.testing.assert_allclose(model.q_table[:3], optimal_q()[:3], atol=1e-8)
     assert report.n_transitions == 12 and report.filled_entries == [(3, 0), (3, 1)]
@@ -90,17 +93,27 @@ def test_offline_accepts_rewards_and_objects():
     data = chain_transitions(np.ones((3, 2), dtype=int))
     model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, seed=0)
     obj = type("Transitions", (), {k: v for k, v in data.items() if k != "features"})
-    model.learn_offline(obj, rewards=data["features"][:, 0], min_visits=1, fill=False)
+    model.learn_offline(obj, rewards=goal_rewards(data), min_visits=1, fill=False)
     np.testing.assert_allclose(model.q_table, optimal_q(), atol=1e-8)
+
+
+def test_offline_absorbing_failure_bootstraps_from_the_absorbing_value():
+    data = chain_transitions(np.ones((3, 2), dtype=int))
+    model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, seed=0)
+    # reaching 3 pays 1, then -1 at every step forever: 1 - γ/(1-γ) = -8, so staying left (0) is optimal
+    model.learn_offline(data, rewards=goal_rewards(data), absorbing_reward=-1.0, min_visits=1, fill=False)
+    expected = np.zeros((4, 2))
+    expected[2, 1] = 1.0 - GAMMA / (1.0 - GAMMA)
+    np.testing.assert_allclose(model.q_table, expected, atol=1e-8)
 
 
 def test_sgd_fill_touches_only_rarely_visited_entries():
     repeats = np.array([[3, 3], [1, 3], [3, 0]])
     data = chain_transitions(repeats)
     model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, seed=0)
-    model.learn_offline(data, reward_weights=W_GOAL, min_visits=2, fill=False)
+    model.learn_offline(data, rewards=goal_rewards(data), min_visits=2, fill=False)
     unfilled = model.q_table.copy()
-    report = model.learn_offline(data, reward_weights=W_GOAL, min_visits=2)
+    report = model.learn_offline(data, rewards=goal_rewards(data), min_visits=2)
     expected = np.vstack([repeats < 2, [[True, True]]])  # the terminal row 3 is never visited
     np.testing.assert_array_equal(report.filled, expected)
     np.testing.assert_array_equal(model.q_table[~expected], unfilled[~expected])
@@ -109,7 +122,8 @@ def test_sgd_fill_touches_only_rarely_visited_entries():
 
 def test_save_load_round_trips_exactly(tmp_path):
     model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, exploration_rate=0.2, seed=1)
-    model.learn_offline(chain_transitions(np.full((3, 2), 2)), reward_weights=W_GOAL, min_visits=1)
+    data = chain_transitions(np.full((3, 2), 2))
+    model.learn_offline(data, rewards=goal_rewards(data), min_visits=1)
     model.q_table[3] = [0.123456789012345, -1e-300]
     model.save(tmp_path / "model")
     loaded = TabularQ.load(tmp_path / "model", env=make_env())
@@ -120,7 +134,8 @@ def test_save_load_round_trips_exactly(tmp_path):
 
 def test_evaluate_policy_and_predict_contract():
     model = TabularQ("TabularPolicy", make_env(), gamma=GAMMA, seed=0)
-    model.learn_offline(chain_transitions(np.ones((3, 2), dtype=int)), reward_weights=W_GOAL, min_visits=1)
+    data = chain_transitions(np.ones((3, 2), dtype=int))
+    model.learn_offline(data, rewards=goal_rewards(data), min_visits=1)
     mean, std = evaluate_policy(model, Monitor(make_env()), n_eval_episodes=3)
     assert (mean, std) == (1.0, 0.0)
     action, state = model.predict(0, deterministic=True)
@@ -154,12 +169,16 @@ def test_callbacks_fire_and_false_stops():
 def test_bad_inputs_raise_clear_errors(tmp_path):
     model = TabularQ("TabularPolicy", make_env(), seed=0)
     data = chain_transitions(np.ones((3, 2), dtype=int))
-    with pytest.raises(ValueError, match="shape"):
-        model.learn_offline(data, reward_weights=[1.0, 0.0])
-    with pytest.raises(ValueError, match="finite"):
-        model.learn_offline(data, reward_weights=[np.nan, 0, 0, 0, 0])
-    with pytest.raises(ValueError, match="no 'features' field"):
-        model.learn_offline({k: v for k, v in data.items() if k != "features"})
+    with pytest.raises(ValueError, match=r"expected 6 rewards, one per transition, got shape \(2,\)"):
+        model.learn_offline(data, rewards=[1.0, 0.0])
+    with pytest.raises(ValueError, match="NaN or inf"):
+        model.learn_offline(data, rewards=np.r_[np.nan, np.zeros(5)])
+    with pytest.raises(ValueError, match="absorbing_reward must be finite"):
+        model.learn_offline(data, rewards=goal_rewards(data), absorbing_reward=np.inf)
+    with pytest.raises(ValueError, match="gamma < 1"):
+        TabularQ("TabularPolicy", make_env(), gamma=1.0).learn_offline(data, goal_rewards(data), absorbing_reward=-1.0)
+    with pytest.raises(ValueError, match="no 'terminations' field"):
+        model.learn_offline({k: v for k, v in data.items() if k != "terminations"}, rewards=goal_rewards(data))
     with pytest.raises(ValueError, match="outside the observation space"):
         model.predict(7)
     with pytest.raises(ValueError, match="outside the observation space"):

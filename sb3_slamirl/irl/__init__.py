@@ -1,6 +1,7 @@
 """Max-margin inverse RL (the paper's Algorithm 1) for any SB3 learner on any env with ``info["features"]``.
 
-- :class:`LinearRewardWrapper`: reward ``w · info["features"]``, weights settable at run time.
+- :func:`linear_reward` and :func:`check_weights`: the one reward path ``R = w · φ``;
+  :class:`LinearRewardWrapper`: that reward on an env, weights settable at run time.
 - :func:`feature_expectations`: μ(π) of a model by Monte Carlo (eq. 4);
   :func:`demonstration_feature_expectations`: μ_E from recorded trajectories or a dataset.
 - :func:`max_margin_step` (the paper's QP, cvxpy) and :func:`projection_step` (Abbeel and Ng): new weights.
@@ -13,6 +14,7 @@ from sb3_slamirl.irl.callback import IRLCallback
 from sb3_slamirl.irl.expectations import (
     FeatureExpectations,
     RandomPolicy,
+    absorbing_tail,
     demonstration_feature_expectations,
     discounted_feature_sum,
     feature_expectations,
@@ -25,7 +27,7 @@ from sb3_slamirl.irl.learners import (
     collect_random_transitions,
 )
 from sb3_slamirl.irl.loop import SELECTION_CRITERIA, IRLConfig, IRLResult, IterationRecord, MaxMarginIRL
-from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights
+from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights, linear_reward
 from sb3_slamirl.irl.solvers import (
     METHODS,
     ExpertMatchedError,
@@ -54,11 +56,13 @@ __all__ = [
     "OnlineLearner",
     "ProjectionStep",
     "RandomPolicy",
+    "absorbing_tail",
     "check_weights",
     "collect_random_transitions",
     "demonstration_feature_expectations",
     "discounted_feature_sum",
     "feature_expectations",
+    "linear_reward",
     "max_margin_step",
     "projection_step",
     "solve_weights",

@@ -20,6 +20,16 @@ and thus encode the episode length ``T``. Episodes cut by a time limit (``trunca
 the same way, which under-counts their tail by at most ``γ^T / (1 - γ)`` per feature; keep
 ``max_steps`` well above ``1 / (1 - γ)``. Per-episode lengths and whether each episode ended in
 failure (``terminated``) are returned alongside μ, since evaluation needs them.
+
+An absorbing failure model
+--------------------------
+A learner can instead be told that failure leads to an absorbing state that keeps emitting
+``φ_abs`` (``TabularQ.learn_offline(absorbing_reward=w·φ_abs)``, the expert's default on
+ActiveSlam). Then μ must count that state too, or ``w · μ`` and the learner's objective disagree:
+:meth:`FeatureExpectations.with_absorbing_failure` adds ``γ^T / (1 − γ) · φ_abs`` to every episode
+that ended in failure after ``T`` steps (:func:`absorbing_tail`), and ``feature_expectations(...,
+absorbing_features=φ_abs)`` does so directly. Whichever model is used, every μ compared in one
+IRL run (the expert's, the random policy's, each learnt policy's) must be estimated with it.
 """
 
 from __future__ import annotations
@@ -81,25 +91,56 @@ class FeatureExpectations:
     :param lengths: steps in each episode (steps to failure when ``terminated``), shape (n,).
     :param terminated: whether each episode ended by termination (SLAM failure on ActiveSlam)
         rather than by a time limit, shape (n,).
+    :param absorbing_features: φ_abs of the absorbing failure state whose tail the sums include
+        (:meth:`with_absorbing_failure`); None for the variable horizon (failure ends the sum).
+
+    ``np.asarray(estimate)`` is μ, so array code can take an estimate directly.
     """
 
     mu: np.ndarray
     episode_mus: np.ndarray
     lengths: np.ndarray
     terminated: np.ndarray
+    absorbing_features: tuple[float, ...] | None = None
+
+    def __array__(self, dtype: Any = None, copy: bool | None = None) -> np.ndarray:
+        return np.array(self.mu, dtype=dtype, copy=True if copy is None else copy)
 
     @classmethod
     def concatenate(cls, parts: Sequence[FeatureExpectations]) -> FeatureExpectations:
-        """The estimate over all episodes of ``parts``, in their order."""
+        """The estimate over all episodes of ``parts``, in their order; all under one failure model."""
         if not parts:
             raise ValueError("no feature expectations to concatenate")
+        models = {p.absorbing_features for p in parts}
+        if len(models) > 1:
+            raise ValueError(f"cannot concatenate estimates made under different failure models: {models}")
         episode_mus = np.concatenate([p.episode_mus for p in parts])
         return cls(
             mu=episode_mus.mean(axis=0),
             episode_mus=episode_mus,
             lengths=np.concatenate([p.lengths for p in parts]),
             terminated=np.concatenate([p.terminated for p in parts]),
+            absorbing_features=parts[0].absorbing_features,
         )
+
+    def with_absorbing_failure(self, absorbing_features: Any, gamma: float) -> FeatureExpectations:
+        """The same episodes counted with an absorbing failure state: each failed episode gains its tail.
+
+        :param absorbing_features: φ_abs, shape (k,), emitted at every step after a failure.
+        :param gamma: the discount factor the sums were made with (< 1).
+        :return: a new estimate whose ``absorbing_features`` records φ_abs.
+        :raises ValueError: the estimate already includes a tail, or φ_abs has the wrong shape.
+        """
+        if self.absorbing_features is not None:
+            raise ValueError(f"this estimate already counts an absorbing failure state {self.absorbing_features}")
+        tail = absorbing_tail(self.lengths, self.terminated, gamma, absorbing_features)
+        if tail.shape != self.episode_mus.shape:
+            raise ValueError(
+                f"absorbing_features of length {tail.shape[1]} for feature sums of shape {self.episode_mus.shape}"
+            )
+        episode_mus = self.episode_mus + tail
+        phi_abs = tuple(float(x) for x in np.asarray(absorbing_features, dtype=np.float64))
+        return FeatureExpectations(episode_mus.mean(axis=0), episode_mus, self.lengths, self.terminated, phi_abs)
 
     @property
     def n_episodes(self) -> int:
@@ -122,7 +163,34 @@ class FeatureExpectations:
             "terminated": self.terminated.tolist(),
             "mean_length": float(self.lengths.mean()),
             "median_length": float(np.median(self.lengths)),
+            "absorbing_features": None if self.absorbing_features is None else list(self.absorbing_features),
         }
+
+
+def absorbing_tail(lengths: Any, terminated: Any, gamma: float, absorbing_features: Any) -> np.ndarray:
+    """What an absorbing failure state adds to each episode's discounted feature sum.
+
+    An episode that failed after ``T`` steps (steps ``0 … T−1``, the failing one included) then
+    stays in the absorbing state, emitting φ_abs at steps ``T, T+1, …``: ``γ^T / (1 − γ) · φ_abs``.
+    Episodes cut by a time limit add nothing.
+
+    :param lengths: steps of each episode, shape (n,).
+    :param terminated: whether each episode ended in failure, shape (n,).
+    :param gamma: discount factor in [0, 1).
+    :param absorbing_features: φ_abs, shape (k,).
+    :return: shape (n, k).
+    """
+    gamma = _check_gamma(gamma)
+    if gamma >= 1.0:
+        raise ValueError("an absorbing failure state needs gamma < 1 (its discounted sum is infinite otherwise)")
+    phi_abs = np.asarray(absorbing_features, dtype=np.float64)
+    if phi_abs.ndim != 1 or phi_abs.size == 0 or not np.all(np.isfinite(phi_abs)):
+        raise ValueError(f"absorbing_features must be a finite, non-empty vector, got {absorbing_features!r}")
+    lengths, terminated = np.asarray(lengths), np.asarray(terminated, dtype=bool)
+    if lengths.shape != terminated.shape or lengths.ndim != 1:
+        raise ValueError(f"lengths {lengths.shape} and terminated {terminated.shape} must be equal 1-D shapes")
+    weight = np.where(terminated, gamma ** lengths.astype(np.float64), 0.0) / (1.0 - gamma)
+    return weight[:, None] * phi_abs[None, :]
 
 
 def discounted_feature_sum(features: Any, gamma: float) -> np.ndarray:
@@ -169,8 +237,9 @@ def feature_expectations(
     gamma: float | None = None,
     seed: int | None = None,
     deterministic: bool = False,
+    absorbing_features: Any = None,
 ) -> FeatureExpectations:
-    """Estimate μ(π) of ``model`` on ``env`` by Monte Carlo, with the variable horizon of the module docstring.
+    """Estimate μ(π) of ``model`` on ``env`` by Monte Carlo, with the failure model of the module docstring.
 
     The paper runs the learnt policy ε-greedy with 95 % exploitation: that is ``model.predict``
     with ``deterministic=False`` for ``TabularQ`` (its ε) and SB3's DQN (its exploration rate).
@@ -185,6 +254,8 @@ def feature_expectations(
         ``VecEnv`` is seeded once with ``seed``), and ``model.set_random_seed(seed)`` is called
         when the model has it, so that its exploration is reproducible too.
     :param deterministic: passed to ``predict``; False keeps the model's exploration.
+    :param absorbing_features: φ_abs of an absorbing failure state whose tail each failed
+        episode's sum includes; None (the default) ends the sum at failure.
     :return: μ with per-episode sums, lengths and terminations.
     """
     if n_episodes < 1:
@@ -194,6 +265,13 @@ def feature_expectations(
             raise ValueError(f"{type(model).__name__} has no gamma attribute; pass gamma explicitly")
         gamma = model.gamma
     gamma = _check_gamma(gamma)
+    estimate = _monte_carlo(env, model, n_episodes, gamma, seed, deterministic)
+    return estimate if absorbing_features is None else estimate.with_absorbing_failure(absorbing_features, gamma)
+
+
+def _monte_carlo(
+    env: gym.Env | VecEnv, model: Predictor, n_episodes: int, gamma: float, seed: int | None, deterministic: bool
+) -> FeatureExpectations:
     if seed is not None and hasattr(model, "set_random_seed"):
         model.set_random_seed(seed)
     if isinstance(env, VecEnv):

@@ -8,7 +8,11 @@ Two learners cover the paper and its option:
 - :class:`OnlineLearner`: any SB3 algorithm (DQN, ``TabularQ.learn``) trained online on the env
   wrapped in :class:`~sb3_slamirl.irl.LinearRewardWrapper`.
 
-Anything with the same ``learn(weights, seed)`` method works with the loop.
+Anything with the same ``learn(weights, seed)`` method works with the loop. Every learner here
+computes its rewards with :func:`~sb3_slamirl.irl.reward.linear_reward` and declares its failure
+model in ``absorbing_features`` (None: failure ends the return), which the loop checks against
+its own (:attr:`~sb3_slamirl.irl.IRLConfig.absorbing_features`), so that the policies learn the
+objective their μ measures.
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-from sb3_slamirl.irl.reward import LinearRewardWrapper, check_weights
+from sb3_slamirl.irl.reward import LinearRewardWrapper, linear_reward
 
 
 class TrainedPolicy(Protocol):
@@ -37,6 +41,16 @@ class Learner(Protocol):
     """Trains a new policy for the reward ``weights · φ``; must be deterministic given ``seed``."""
 
     def learn(self, weights: np.ndarray, seed: int) -> TrainedPolicy: ...
+
+
+def _absorbing(absorbing_features: Any) -> tuple[float, ...] | None:
+    """φ_abs as a tuple of floats (None stays None), checked to be a finite vector."""
+    if absorbing_features is None:
+        return None
+    phi = np.asarray(absorbing_features, dtype=np.float64)
+    if phi.ndim != 1 or phi.size == 0 or not np.all(np.isfinite(phi)):
+        raise ValueError(f"absorbing_features must be a finite, non-empty vector, got {absorbing_features!r}")
+    return tuple(float(x) for x in phi)
 
 
 def collect_random_transitions(env: gym.Env, n_transitions: int, seed: int) -> dict[str, np.ndarray]:
@@ -79,8 +93,9 @@ def _field(dataset: Any, name: str) -> Any:
 class OfflineTabularLearner:
     """``TabularQ`` learnt offline from logged transitions for each new reward (the paper's inner loop).
 
-    The per-transition reward ``features @ w`` is computed here and handed to ``learn_offline`` as
-    ``rewards``, so any number of features works (the gridworld has 4, ActiveSlam 5).
+    The per-transition reward ``w · φ`` is computed here (:func:`linear_reward`) and handed to
+    ``learn_offline`` with the failure model, so any number of features works (the gridworld has
+    4, ActiveSlam 5).
 
     :param env: the env the policy will act in (gives the spaces and, on ActiveSlam, the Table 1
         discretiser).
@@ -89,6 +104,8 @@ class OfflineTabularLearner:
     :param gamma: discount factor of the Q-learning.
     :param exploration_rate: ε of the learnt policy's ``predict`` (0.05: 95 % exploitation).
     :param learn_kwargs: further keyword arguments of ``learn_offline`` (``n_sweeps``, ``min_visits``, ...).
+    :param absorbing_features: φ_abs of an absorbing failure state: a terminated transition leads
+        to a state paying ``w · φ_abs`` at every step. None: failure ends the return.
     """
 
     def __init__(
@@ -98,10 +115,15 @@ class OfflineTabularLearner:
         gamma: float = 0.9,
         exploration_rate: float = 0.05,
         learn_kwargs: dict[str, Any] | None = None,
+        absorbing_features: Any = None,
     ) -> None:
         self.env, self.dataset = env, dataset
         self.gamma, self.exploration_rate = gamma, exploration_rate
         self.learn_kwargs = dict(learn_kwargs or {})
+        for reserved in ("rewards", "absorbing_reward"):
+            if reserved in self.learn_kwargs:
+                raise ValueError(f"learn_kwargs may not set {reserved!r}: the learner derives it from the weights")
+        self.absorbing_features = _absorbing(absorbing_features)
         self.features = np.asarray(_field(dataset, "features"), dtype=np.float64)
         if self.features.ndim != 2 or not np.all(np.isfinite(self.features)):
             raise ValueError(f"dataset features must be a finite (N, k) array, got shape {self.features.shape}")
@@ -114,11 +136,10 @@ class OfflineTabularLearner:
         """
         from sb3_slamirl.policies import TabularQ  # the learner is optional; import it only when used
 
-        w = check_weights(weights)
-        if w.size != self.features.shape[1]:
-            raise ValueError(f"{w.size} weights for a dataset with {self.features.shape[1]} features")
+        rewards = linear_reward(self.features, weights)
+        absorbing = None if self.absorbing_features is None else float(linear_reward(self.absorbing_features, weights))
         model = TabularQ("TabularPolicy", self.env, gamma=self.gamma, exploration_rate=self.exploration_rate, seed=seed)
-        model.learn_offline(self.dataset, rewards=self.features @ w, **self.learn_kwargs)
+        model.learn_offline(self.dataset, rewards=rewards, absorbing_reward=absorbing, **self.learn_kwargs)
         return model
 
 
@@ -135,6 +156,9 @@ class OfflineDQNLearner:
     :param gradient_steps: offline gradient steps per IRL iteration.
     :param exploration_rate: ε of the learnt policy's ``predict`` (0.05: 95 % exploitation).
     :param dqn_kwargs: further keyword arguments of ``DQN`` (``learning_rate``, ``policy_kwargs``, ...).
+    :param absorbing_features: φ_abs of an absorbing failure state. A failing transition then
+        stores ``w · φ + γ/(1 − γ) · w · φ_abs`` and stays done: its TD target is exactly the
+        absorbing state's ``r + γ · w · φ_abs / (1 − γ)``. None: failure ends the return.
     """
 
     def __init__(
@@ -145,7 +169,11 @@ class OfflineDQNLearner:
         gradient_steps: int = 10_000,
         exploration_rate: float = 0.05,
         dqn_kwargs: dict[str, Any] | None = None,
+        absorbing_features: Any = None,
     ) -> None:
+        if absorbing_features is not None and not 0.0 <= gamma < 1.0:
+            raise ValueError(f"an absorbing failure state needs gamma in [0, 1), got {gamma}")
+        self.absorbing_features = _absorbing(absorbing_features)
         self.env, self.dataset, self.gamma = env, dataset, gamma
         self.gradient_steps, self.exploration_rate = gradient_steps, exploration_rate
         self.dqn_kwargs = dict(dqn_kwargs or {})
@@ -177,8 +205,11 @@ class OfflineDQNLearner:
             device="cpu",
             **self.dqn_kwargs,
         )
-        rewards = f["features"].astype(np.float64) @ check_weights(weights)
+        rewards = linear_reward(f["features"], weights)
         terminations, truncations = f["terminations"].astype(bool), f["truncations"].astype(bool)
+        if self.absorbing_features is not None:
+            tail = self.gamma / (1.0 - self.gamma) * float(linear_reward(self.absorbing_features, weights))
+            rewards = rewards + np.where(terminations, tail, 0.0)
         for i in range(n):
             model.replay_buffer.add(
                 f["observations"][i : i + 1],
@@ -206,7 +237,12 @@ class OnlineLearner:
     :param make_model: ``make_model(env, seed)`` builds the untrained algorithm, e.g.
         ``lambda env, seed: DQN("MlpPolicy", env, seed=seed)``.
     :param total_timesteps: env steps per IRL iteration.
+
+    The model trains on the env's own episode ends, so failure ends the return
+    (``absorbing_features`` is None): use it with a loop whose failure model is terminal.
     """
+
+    absorbing_features: tuple[float, ...] | None = None
 
     def __init__(
         self,

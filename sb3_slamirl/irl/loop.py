@@ -15,6 +15,10 @@ criterion: ``"mean_length"`` (most steps before the episode ends on held-out see
 failure on ActiveSlam, the paper's Fig. 3 figure) or ``"mu_distance"`` (held-out μ closest to μ_E,
 Abbeel and Ng's choice, which knows nothing of the task).
 
+One failure model holds for the whole run (:attr:`IRLConfig.absorbing_features`): the learners
+learn with it (the loop checks the ones that declare theirs) and every μ (the expert's, the random
+policy's, each learnt policy's) is estimated with it, so ``w · μ`` is what each policy maximised.
+
 Every iteration is checkpointed atomically to ``run_dir/checkpoint.json`` (models beside it).
 Each iteration's randomness derives from ``(seed, iteration)`` alone, so ``run(resume=True)``
 after an interruption continues with exactly the history an uninterrupted run would have.
@@ -22,6 +26,7 @@ after an interruption continues with exactly the history an uninterrupted run wo
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -55,6 +60,10 @@ class IRLConfig:
     :param eval_seed: first seed of the held-out evaluation episodes, the same for every policy.
     :param select_by: criterion of the best iteration, one of :data:`SELECTION_CRITERIA`.
     :param deterministic: estimate μ greedily instead of with the model's ε-greedy ``predict``.
+    :param absorbing_features: the failure model. None: failure (``terminated``) ends the return
+        and μ's sums (variable horizon). φ_abs: failure leads to an absorbing state emitting φ_abs
+        at every step; the learners must learn with it and every μ includes its tail
+        (:meth:`~sb3_slamirl.irl.FeatureExpectations.with_absorbing_failure`).
     """
 
     gamma: float = 0.9
@@ -67,8 +76,16 @@ class IRLConfig:
     eval_seed: int = 1_000_000
     select_by: str = "mu_distance"
     deterministic: bool = False
+    absorbing_features: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.absorbing_features is not None:
+            phi = np.asarray(self.absorbing_features, dtype=np.float64)
+            if phi.ndim != 1 or phi.size == 0 or not np.all(np.isfinite(phi)):
+                raise ValueError(f"absorbing_features must be a finite, non-empty vector, got {phi.tolist()}")
+            if not 0.0 <= self.gamma < 1.0:
+                raise ValueError(f"an absorbing failure state needs gamma in [0, 1), got {self.gamma}")
+            object.__setattr__(self, "absorbing_features", tuple(float(x) for x in phi))
         if self.method not in METHODS:
             raise ValueError(f"unknown IRL method {self.method!r}; choose from {METHODS}")
         if self.select_by not in SELECTION_CRITERIA:
@@ -133,7 +150,9 @@ class MaxMarginIRL:
 
     :param learner: trains a policy for given weights (TabularQ offline, DQN online, ...).
     :param env: env on which μ of each policy is estimated (no reward wrapper needed).
-    :param mu_expert: μ_E, shape (k,), or the :class:`FeatureExpectations` it came from.
+    :param mu_expert: μ_E, shape (k,), already under the config's failure model, or the
+        :class:`FeatureExpectations` it came from (measured with the variable horizon, or with the
+        config's absorbing state): the loop then applies the failure model itself.
     :param config: the settings.
     :param run_dir: folder of the checkpoint and the models; None keeps everything in memory.
     :param eval_env: env of the held-out evaluation; None uses ``env`` (with the held-out seeds).
@@ -154,13 +173,20 @@ class MaxMarginIRL:
         on_iteration: Callable[[IterationRecord], None] | None = None,
         estimator: Callable[[Any, int, int], FeatureExpectations] | None = None,
     ) -> None:
-        mu = mu_expert.mu if isinstance(mu_expert, FeatureExpectations) else mu_expert
-        self.mu_expert = np.array(mu, dtype=np.float64)
+        self.config = config or IRLConfig()
+        if isinstance(mu_expert, FeatureExpectations):
+            mu_expert = self._failure_model(mu_expert)
+        self.mu_expert = np.array(mu_expert, dtype=np.float64)
         if self.mu_expert.ndim != 1 or not np.all(np.isfinite(self.mu_expert)):
             raise ValueError(f"mu_expert must be a finite vector, got {self.mu_expert}")
+        declared = getattr(learner, "absorbing_features", self.config.absorbing_features)
+        if declared != self.config.absorbing_features:
+            raise ValueError(
+                f"the learner's failure model (absorbing_features={declared}) is not the loop's "
+                f"(IRLConfig.absorbing_features={self.config.absorbing_features}); give both the same"
+            )
         self.learner, self.env = learner, env
         self.eval_env = eval_env if eval_env is not None else env
-        self.config = config or IRLConfig()
         self.run_dir = None if run_dir is None else Path(run_dir)
         self.on_iteration = on_iteration
         self.estimator = estimator
@@ -279,10 +305,26 @@ class MaxMarginIRL:
         return record
 
     def _estimate(self, env: gym.Env, model: Any, n_episodes: int, seed: int) -> FeatureExpectations:
-        if self.estimator is not None:
-            return self.estimator(model, n_episodes, seed)
         cfg = self.config
-        return feature_expectations(env, model, n_episodes, cfg.gamma, seed=seed, deterministic=cfg.deterministic)
+        if self.estimator is not None:
+            estimate = self.estimator(model, n_episodes, seed)
+        else:
+            estimate = feature_expectations(
+                env, model, n_episodes, cfg.gamma, seed=seed, deterministic=cfg.deterministic
+            )
+        return self._failure_model(estimate)
+
+    def _failure_model(self, estimate: FeatureExpectations) -> FeatureExpectations:
+        """``estimate`` under the config's failure model (the tail added to a variable-horizon estimate)."""
+        phi = self.config.absorbing_features
+        if estimate.absorbing_features == phi:
+            return estimate
+        if estimate.absorbing_features is None:
+            return estimate.with_absorbing_failure(phi, self.config.gamma)
+        raise ValueError(
+            f"an estimate made with absorbing_features={estimate.absorbing_features} "
+            f"for a loop whose failure model is {phi}"
+        )
 
     def _score(self, record: IterationRecord) -> float:
         if self.config.select_by == "mean_length":
@@ -294,9 +336,13 @@ class MaxMarginIRL:
         # max() keeps the first of equal scores: ties go to the earlier iteration
         return max(trained, key=self._score) if trained else None
 
+    def _config_json(self) -> dict[str, Any]:
+        """The settings as they read back from the checkpoint (tuples become lists)."""
+        return json.loads(json.dumps(asdict(self.config)))
+
     def _state(self, stop: dict[str, Any] | None) -> dict[str, Any]:
         return {
-            "config": asdict(self.config),
+            "config": self._config_json(),
             "mu_expert": self.mu_expert.tolist(),
             "history": [asdict(record) for record in self.history],
             "timings": self.timings,
@@ -314,7 +360,7 @@ class MaxMarginIRL:
         if not resume:
             raise FileExistsError(f"{path} exists; resume it or choose another run folder")
         state = read_json(path, "IRL checkpoint")
-        if state.get("config") != asdict(self.config):
+        if state.get("config") != self._config_json():
             raise ValueError(f"{path} was written with other settings: {state.get('config')} (now {self.config})")
         if not np.array_equal(np.asarray(state["mu_expert"]), self.mu_expert):
             raise ValueError(f"{path} was written for another mu_expert: {state['mu_expert']}")

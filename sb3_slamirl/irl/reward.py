@@ -1,4 +1,8 @@
-"""Reward learning as a wrapper: the reward of a step is ``w · info["features"]``.
+"""The one reward path of IRL: ``R = w · φ`` (:func:`linear_reward`), its weights checked by :func:`check_weights`.
+
+Everything that turns features into rewards goes through these two functions: the wrapper below,
+the IRL learners (:mod:`sb3_slamirl.irl.learners`) and :class:`~sb3_slamirl.irl.IRLCallback`'s
+replay-buffer relabelling.
 
 As in imitation's ``RewardVecEnvWrapper``, the env is left untouched and any SB3 learner can train
 on the wrapped env; the IRL loop and :class:`~sb3_slamirl.irl.IRLCallback` change ``w`` between
@@ -15,14 +19,17 @@ import gymnasium as gym
 import numpy as np
 
 
-def check_weights(weights: Any, feature_names: Sequence[str] | None = None) -> np.ndarray:
+def check_weights(
+    weights: Any, feature_names: Sequence[str] | None = None, n_features: int | None = None
+) -> np.ndarray:
     """Validate a reward weight vector and return it as a float64 copy.
 
     :param weights: array-like of shape (k,).
     :param feature_names: the features the weights multiply; when given, ``k`` must match.
+    :param n_features: the number of features, when their names are unknown; ``k`` must match.
     :return: the weights, shape (k,), float64.
-    :raises ValueError: for a wrong shape, a length that does not match ``feature_names``, or
-        NaN/inf entries.
+    :raises ValueError: for a wrong shape, a length that does not match ``feature_names`` or
+        ``n_features``, or NaN/inf entries.
     """
     w = np.array(weights, dtype=np.float64)
     if w.ndim != 1 or w.size == 0:
@@ -34,7 +41,26 @@ def check_weights(weights: Any, feature_names: Sequence[str] | None = None) -> n
             f"{w.size} reward weights for {len(feature_names)} features {tuple(feature_names)}; "
             "give one weight per feature, in that order"
         )
+    if n_features is not None and w.size != n_features:
+        raise ValueError(f"{w.size} reward weights for {n_features} features; give one weight per feature")
     return w
+
+
+def linear_reward(features: Any, weights: Any) -> np.ndarray:
+    """The reward ``w · φ`` of one step or of many: φ of shape ``(..., k)`` gives shape ``(...)``.
+
+    :param features: per-step features, last axis ``k``.
+    :param weights: reward weights, shape (k,); checked by :func:`check_weights`.
+    :return: float64 rewards.
+    :raises ValueError: the features' last axis is not ``k``, or they hold NaN or inf.
+    """
+    phi = np.asarray(features, dtype=np.float64)
+    w = check_weights(weights, n_features=phi.shape[-1] if phi.ndim else None)
+    if phi.ndim == 0:
+        raise ValueError(f"features must have a last axis of {w.size} (one entry per weight), got a scalar")
+    if not np.all(np.isfinite(phi)):
+        raise ValueError("features contain NaN or inf; no reward can be computed from them")
+    return phi @ w
 
 
 class LinearRewardWrapper(gym.Wrapper):
@@ -81,4 +107,4 @@ class LinearRewardWrapper(gym.Wrapper):
                 f"info['features'] has shape {features.shape} but there are {self._weights.size} reward weights"
             )
         info["env_reward"] = env_reward
-        return obs, float(features @ self._weights), terminated, truncated, info
+        return obs, float(linear_reward(features, self._weights)), terminated, truncated, info

@@ -5,10 +5,13 @@ and seeds of its episodes) and ``--data`` (``slamirl collect``'s folder: the log
 transitions every IRL policy is learnt from, and the env settings in ``config.json``).
 
 Each iteration learns ``TabularQ`` offline for ``w · φ`` (``--learner dqn``: SB3's DQN, offline on
-the same transitions), then measures μ with the tracker in the loop over episodes that cycle
-through the expert's maps exactly as μ_E was measured (episode ``e`` on map ``e mod #maps``, seed
-``seed + e``). The best iteration is the one whose policy survives longest on held-out seeds
-(``--select-by mean_length``), the paper's measure of SLAM-safe behaviour.
+the same transitions) under the expert's failure model (``--failure``, by default the one
+``slamirl expert`` learnt with: ``absorbing``, failure leads to the absorbing state
+``sb3_slamirl.expert.ABSORBING_FAILURE_FEATURES``; or ``terminal``), then measures μ with the
+tracker in the loop over episodes that cycle through the expert's maps exactly as μ_E was measured
+(episode ``e`` on map ``e mod #maps``, seed ``seed + e``). Every μ, μ_E included, is counted under
+that same failure model. The best iteration is the one whose policy survives longest on held-out
+seeds (``--select-by mean_length``), the paper's measure of SLAM-safe behaviour.
 
 Outputs under ``--out``: ``checkpoint.json`` (the whole history; ``--resume`` continues it),
 ``iteration_*/model.zip``, ``table2.json`` and ``table2.md`` (learnt weights next to the paper's),
@@ -87,6 +90,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
     parser.add_argument("--method", choices=("max_margin", "projection"), default="max_margin", help="weight step")
     parser.add_argument("--learner", choices=("tabular", "dqn"), default="tabular", help="inner RL learner")
+    parser.add_argument(
+        "--failure",
+        choices=("absorbing", "terminal"),
+        default=None,
+        help="failure model of the learners and of every mu (default: the expert's, as slamirl expert --failure)",
+    )
     parser.add_argument("--max-iterations", type=int, default=15, help="most policies learnt after the random one")
     parser.add_argument("--epsilon", type=float, default=0.05, help="epsilon of Algorithm 1's stop tests")
     parser.add_argument("--episodes", type=int, default=20, help="episodes per mu estimate (the paper: 20)")
@@ -106,6 +115,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=1, help="processes running the mu episodes")
 
 
+def expert_failure_model(expert_dir: Path, expert: dict[str, Any]) -> str:
+    """The failure model ``slamirl expert`` learnt with: ``mu_expert.json``'s, else ``offline_report.json``'s.
+
+    Folders written before ``mu_expert.json`` recorded it fall back to ``offline_report.json``
+    (the tabular expert), and to ``absorbing``, ``slamirl expert``'s default, when neither says.
+    """
+    if "failure" in expert:
+        return str(expert["failure"])
+    report = expert_dir / "offline_report.json"
+    if report.is_file():
+        return str(read_json(report, "expert offline report").get("failure", "absorbing"))
+    return "absorbing"
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``slamirl irl``."""
     from rich.console import Console
@@ -113,13 +136,21 @@ def run(args: argparse.Namespace) -> int:
 
     from sb3_slamirl.data import load_transitions
     from sb3_slamirl.data.collect import collection_config
-    from sb3_slamirl.expert import make_env, resolve_dataset
-    from sb3_slamirl.irl import IRLConfig, MaxMarginIRL, OfflineDQNLearner, OfflineTabularLearner
+    from sb3_slamirl.expert import ABSORBING_FAILURE_FEATURES, make_env, resolve_dataset
+    from sb3_slamirl.irl import IRLConfig, MaxMarginIRL, OfflineDQNLearner, OfflineTabularLearner, absorbing_tail
 
     console = Console()
     start = time.perf_counter()
     expert = read_json(args.expert / "mu_expert.json", "expert feature expectations (run slamirl expert)")
     mu_expert, gamma = np.asarray(expert["mu"], dtype=np.float64), float(expert["gamma"])
+    expert_failure = expert_failure_model(args.expert, expert)
+    failure = args.failure or expert_failure
+    if failure != expert_failure:
+        console.print(f"[yellow]expert learnt with {expert_failure} failure, IRL learners with {failure}[/yellow]")
+    absorbing = tuple(float(x) for x in ABSORBING_FAILURE_FEATURES) if failure == "absorbing" else None
+    if absorbing is not None:
+        # mu_expert.json holds the variable-horizon sums; each failed episode gains the absorbing tail
+        mu_expert = mu_expert + absorbing_tail(expert["lengths"], expert["terminated"], gamma, absorbing).mean(axis=0)
     dataset_dir = resolve_dataset(args.data)
     data = load_transitions(dataset_dir)
     env_config = collection_config(dataset_dir)
@@ -127,7 +158,8 @@ def run(args: argparse.Namespace) -> int:
         env_config = {**env_config, "max_steps": args.max_steps}
     maps = args.maps or list(dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
     console.print(
-        f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}); {len(data)} transitions; maps {', '.join(maps)}"
+        f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}, {failure} failure); {len(data)} transitions; "
+        f"maps {', '.join(maps)}"
     )
 
     from sb3_slamirl.episodes import EpisodePool
@@ -142,9 +174,12 @@ def run(args: argparse.Namespace) -> int:
                 gamma=gamma,
                 exploration_rate=args.exploration_rate,
                 learn_kwargs={"n_sweeps": args.n_sweeps, "min_visits": args.min_visits},
+                absorbing_features=absorbing,
             )
         else:
-            learner = OfflineDQNLearner(env, data, gamma, args.dqn_gradient_steps, args.exploration_rate)
+            learner = OfflineDQNLearner(
+                env, data, gamma, args.dqn_gradient_steps, args.exploration_rate, absorbing_features=absorbing
+            )
         config = IRLConfig(
             gamma=gamma,
             n_episodes=args.episodes,
@@ -155,6 +190,7 @@ def run(args: argparse.Namespace) -> int:
             seed=args.seed,
             eval_seed=args.eval_seed,
             select_by=args.select_by,
+            absorbing_features=absorbing,
         )
 
         def show(record: Any) -> None:
@@ -190,7 +226,8 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     markdown = table2_markdown(rows)
     write_json(
-        args.out / "table2.json", {"iteration": result.best.iteration, "select_by": args.select_by, "rows": rows}
+        args.out / "table2.json",
+        {"iteration": result.best.iteration, "select_by": args.select_by, "failure": failure, "rows": rows},
     )
     with atomic_path(args.out / "table2.md") as tmp:
         tmp.write_text(markdown)
@@ -208,6 +245,8 @@ def run(args: argparse.Namespace) -> int:
             "final_margin": result.final_margin,
             "method": args.method,
             "learner": args.learner,
+            "failure": failure,
+            "mu_expert": mu_expert,
         },
     )
     console.print(markdown.splitlines()[-1])
