@@ -3,6 +3,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from gridworlds import grid_setting
 
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
 from sb3_slamirl.irl import (
@@ -13,6 +14,7 @@ from sb3_slamirl.irl import (
     OnlineLearner,
     collect_random_transitions,
     feature_expectations,
+    linear_reward,
 )
 from sb3_slamirl.policies import TabularQ
 
@@ -122,3 +124,57 @@ def test_loop_runs_with_the_dqn_and_online_learners(setting, one_torch_thread):
         result = MaxMarginIRL(other, env, mu_expert, config).run()
         assert result.n_iterations == 1  # a weak learner may leave w unchanged: any stop reason is fine
         assert result.best_model is not None and hasattr(result.best_model, "predict")
+
+
+@pytest.fixture(scope="module", params=["default", "second"])
+def world(request):
+    return grid_setting(request.param)
+
+
+@pytest.mark.parametrize("method", ["max_margin", "projection"])
+def test_the_chosen_iteration_closes_the_true_return_gap(world, method):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # the max-t fallback may warn
+        result = MaxMarginIRL(world.learner, world.make_env(), world.mu_expert, IRLConfig(**FAST, method=method)).run()
+    assert world.gap_closed(result.best_model) >= 0.85
+
+
+def test_absorbing_failure_makes_w_dot_mu_the_value_the_learner_maximises():
+    """With an absorbing state after every termination, w · μ of the greedy policy is its table's V(start)."""
+    env = FeatureGridWorld()
+    phi_abs = (0.0, 0.0, 0.0, 1.0)  # the absorbing state keeps paying a step
+    learner = OfflineTabularLearner(
+        env, collect_random_transitions(FeatureGridWorld(), 3000, seed=0), gamma=GAMMA, absorbing_features=phi_abs
+    )
+    w = np.array([1.0, -1.0, -0.2, -0.05])
+    model = learner.learn(w, seed=0)
+    terminal = OfflineTabularLearner(env, learner.dataset, gamma=GAMMA).learn(w, seed=0)
+    assert not np.allclose(model.q_table, terminal.q_table)
+    mu = feature_expectations(env, model, 3, GAMMA, seed=0, deterministic=True, absorbing_features=phi_abs)
+    assert mu.absorbing_features == phi_abs and mu.terminated.all()
+    assert float(linear_reward(mu.mu, w)) == pytest.approx(model.q_table[0].max(), abs=1e-6)
+    # the same estimate, tail added afterwards: what the loop does to an estimator's variable-horizon μ
+    plain = feature_expectations(env, model, 3, GAMMA, seed=0, deterministic=True)
+    np.testing.assert_allclose(np.asarray(plain.with_absorbing_failure(phi_abs, GAMMA)), mu.mu)
+    with pytest.raises(ValueError, match="already counts an absorbing failure state"):
+        mu.with_absorbing_failure(phi_abs, GAMMA)
+
+
+def test_the_loop_counts_every_mu_under_its_failure_model(setting):
+    env, learner, mu_expert = setting
+    phi_abs = (0.0, 0.0, 0.0, 1.0)
+    absorbing = OfflineTabularLearner(env, learner.dataset, gamma=GAMMA, absorbing_features=phi_abs)
+    config = IRLConfig(**FAST, max_iterations=1, absorbing_features=phi_abs)
+    irl = MaxMarginIRL(absorbing, env, mu_expert, config)
+    np.testing.assert_allclose(irl.mu_expert, mu_expert.with_absorbing_failure(phi_abs, GAMMA).mu)
+    result = irl.run()
+    assert result.n_iterations == 1
+    # iteration 1's μ: its 10 episodes (seeds from seed + 1000 · 2), variable horizon, plus the absorbing tail
+    plain = feature_expectations(env, result.best_model, FAST["n_episodes"], GAMMA, seed=2000)
+    np.testing.assert_allclose(result.history[1].mu, plain.with_absorbing_failure(phi_abs, GAMMA).mu)
+    assert not np.allclose(result.history[1].mu, plain.mu)
+    # a learner with another failure model than the loop's is refused, naming both
+    with pytest.raises(ValueError, match=r"absorbing_features=None\) is not the loop's"):
+        MaxMarginIRL(learner, env, mu_expert, config)
+    with pytest.raises(ValueError, match="absorbing_features"):
+        IRLConfig(absorbing_features=(np.nan,))

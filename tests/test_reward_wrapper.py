@@ -4,7 +4,7 @@ import pytest
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
-from sb3_slamirl.irl import LinearRewardWrapper
+from sb3_slamirl.irl import LinearRewardWrapper, check_weights, linear_reward
 
 
 class _NoNames(gym.Wrapper):
@@ -68,3 +68,16 @@ def test_missing_features_is_a_clear_error():
     env.reset(seed=0)
     with pytest.raises(KeyError, match="no 'features' in info"):
         env.step(0)
+
+
+def test_linear_reward_is_the_one_reward_path():
+    phi = np.array([[1.0, 0.0, 0.0, 1.0], [0.0, 1.0, 1.0, 1.0]])
+    w = FeatureGridWorld.TRUE_WEIGHTS
+    np.testing.assert_allclose(linear_reward(phi, w), [0.95, -1.25])
+    assert float(linear_reward(phi[0], w)) == pytest.approx(0.95)
+    with pytest.raises(ValueError, match="3 reward weights for 4 features"):
+        linear_reward(phi, w[:3])
+    with pytest.raises(ValueError, match="NaN or inf"):
+        linear_reward(np.full(4, np.nan), w)
+    with pytest.raises(ValueError, match="2 reward weights for 4 features"):
+        check_weights([1.0, 2.0], n_features=4)
