@@ -10,6 +10,7 @@ map points the tracker holds as pose inliers both before and after it. The episo
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -18,7 +19,7 @@ from gymnasium import spaces
 
 from sb3_slamirl.envs.actions import N_ACTIONS, decode_action, encode_action
 from sb3_slamirl.envs.map_spec import MapSpec
-from sb3_slamirl.envs.maps import MAP_NAMES, make_map
+from sb3_slamirl.envs.maps import MAP_NAMES, load_map_spec, make_map
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
 from sb3_slamirl.envs.world import CameraWorld
 from sb3_slamirl.features import FEATURE_NAMES, FOV_CAP, expert_reward, step_features
@@ -86,7 +87,7 @@ class ActiveSlamEnv(gym.Env):
     **Reward**: :func:`sb3_slamirl.features.expert_reward` (Algorithm 2, with ΔFOV capped by ``min``).
 
     :param map_name: one of :data:`sb3_slamirl.envs.maps.MAP_NAMES`. ``random`` draws a new procedural map
-        at every reset from ``np_random`` unless ``map_seed`` fixes it.
+        at every reset from ``np_random`` unless ``map_seed`` fixes it. Ignored when ``map_spec`` is given.
     :param width: image width, pixels.
     :param height: image height, pixels.
     :param render_mode: ``"rgb_array"`` (the last camera frame) or None.
@@ -103,6 +104,11 @@ class ActiveSlamEnv(gym.Env):
     :param init_settle_frames: frames the careful motion goes on once the tracker is OK, so the first
         step starts from a map of a few keyframes rather than the bare two-view one.
     :param map_seed: fixed seed of the ``random`` map; None for a new map each reset.
+    :param map_spec: a map of your own instead of a built-in name: a :class:`MapSpec`, or the path of a
+        ``.json`` or ``.py`` file (see :func:`sb3_slamirl.envs.maps.load_map_spec`); ``map_name`` becomes its name.
+    :param start_jitter: ``(metres, degrees)``: each reset starts from the named start moved by up to
+        this much in x, y and heading (uniform, from ``np_random``), so seeds give different runs;
+        ``(0, 0)`` starts exactly there. ``info["start_pose"]`` is the pose drawn.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -124,8 +130,13 @@ class ActiveSlamEnv(gym.Env):
         init_max_frames: int = 60,
         init_settle_frames: int = 6,
         map_seed: int | None = None,
+        map_spec: MapSpec | str | Path | None = None,
+        start_jitter: tuple[float, float] = (0.0, 0.0),
     ) -> None:
-        if map_name not in MAP_NAMES:
+        if map_spec is not None:
+            map_spec = load_map_spec(map_spec)
+            map_name = map_spec.name
+        elif map_name not in MAP_NAMES:
             raise ValueError(f"unknown map_name {map_name!r}; valid choices: {list(MAP_NAMES)}")
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"unknown render_mode {render_mode!r}; valid choices: [None, 'rgb_array']")
@@ -138,6 +149,10 @@ class ActiveSlamEnv(gym.Env):
                 raise ValueError(f"{label} must be a positive integer, got {value!r}")
         if not actuation_noise >= 0:
             raise ValueError(f"actuation_noise must be >= 0, got {actuation_noise}")
+        jitter = tuple(float(v) for v in start_jitter)
+        if len(jitter) != 2 or not all(math.isfinite(v) and v >= 0 for v in jitter):
+            raise ValueError(f"start_jitter must be (metres, degrees), both finite and >= 0, got {start_jitter!r}")
+        self.start_jitter: tuple[float, float] = (jitter[0], jitter[1])
         self.map_name = map_name
         self.render_mode = render_mode
         self.step_length = float(step_length)
@@ -148,8 +163,9 @@ class ActiveSlamEnv(gym.Env):
         self.recorder = recorder
         self.init_max_frames = int(init_max_frames)
         self.init_settle_frames = int(init_settle_frames)
-        self.map_seed = map_seed
-        spec = make_map(map_name, seed=0 if map_seed is None else map_seed)
+        # A map of the user's own is fixed; only the built-in "random" map is redrawn at resets.
+        self.map_seed = map_seed if map_spec is None else 0
+        spec = map_spec if map_spec is not None else make_map(map_name, seed=0 if map_seed is None else map_seed)
         if start != "random" and start not in spec.starts:
             raise ValueError(f"unknown start {start!r} on {map_name}; valid choices: {[*spec.starts, 'random']}")
         self.start = start
@@ -198,7 +214,7 @@ class ActiveSlamEnv(gym.Env):
         super().reset(seed=seed)
         new_maps = self.map_name == "random" and self.map_seed is None
         # A random pose or map may face too little texture to initialise: draw another, a few times.
-        attempts = 5 if new_maps or self.start == "random" else 1
+        attempts = 5 if new_maps or self.start == "random" or any(self.start_jitter) else 1
         for _ in range(attempts):
             if new_maps:
                 self.world.set_map(make_map("random", seed=int(self.np_random.integers(2**31))))
@@ -225,7 +241,7 @@ class ActiveSlamEnv(gym.Env):
         )
         self._ids_before = self._result.map_point_ids
         obs = self._observation(delta_fov=0, direction=0, turn_deg=0.0, distance=0.0, collision=False)
-        return obs, self._pose_info()
+        return obs, {**self._pose_info(), "start_pose": start}
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         """Execute one motion, tracking every frame along it.
@@ -270,6 +286,47 @@ class ActiveSlamEnv(gym.Env):
         truncated = self._step_index >= self.max_steps and not slam_failed
         return obs, reward, slam_failed, truncated, info
 
+    def snapshot(self) -> dict[str, Any]:
+        """Everything :meth:`step` changes, as an independent copy: pose, odometry, tracker, counters, RNG.
+
+        ``restore(snapshot)`` followed by ``step(a)`` gives exactly what ``step(a)`` gave right after
+        the snapshot, actuation noise included: a look-ahead planner tries motions and undoes them.
+        The map is part of it (a ``random`` map changes at resets).
+        """
+        return {
+            "map_spec": self.map_spec,
+            "pose": self._pose.copy(),
+            "odom": self._odom.copy(),
+            "frame": self._frame.copy(),
+            "result": self._result,
+            "frame_index": self._frame_index,
+            "step_index": self._step_index,
+            "ids_before": self._ids_before.copy(),
+            "rng": self.np_random.bit_generator.state,
+            "tracker": self.tracker.snapshot(),
+        }
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Return to the state of :meth:`snapshot`; the snapshot stays reusable.
+
+        :param snapshot: a value returned by :meth:`snapshot` of this env.
+        :raises ValueError: when ``snapshot`` is not one.
+        """
+        missing = {"map_spec", "pose", "odom", "rng", "tracker"} - set(snapshot if isinstance(snapshot, dict) else ())
+        if missing:
+            raise ValueError(f"not an ActiveSlamEnv snapshot: missing {sorted(missing)}")
+        if snapshot["map_spec"] is not self.map_spec:
+            self.world.set_map(snapshot["map_spec"])
+        self._pose = snapshot["pose"].copy()
+        self._odom = snapshot["odom"].copy()
+        self._frame = snapshot["frame"].copy()
+        self._result = snapshot["result"]
+        self._frame_index = snapshot["frame_index"]
+        self._step_index = snapshot["step_index"]
+        self._ids_before = snapshot["ids_before"].copy()
+        self.np_random.bit_generator.state = snapshot["rng"]
+        self.tracker.restore(snapshot["tracker"])
+
     def render(self) -> np.ndarray | None:
         """The last camera frame (``rgb_array``), or None without a render mode."""
         return self._frame.copy() if self.render_mode == "rgb_array" else None
@@ -281,9 +338,18 @@ class ActiveSlamEnv(gym.Env):
     # ------------------------------------------------------------------ internals
 
     def _start_pose(self) -> np.ndarray:
-        if self.start != "random":
-            return np.array(self.map_spec.starts[self.start], dtype=float)
         spec = self.map_spec
+        if self.start != "random":
+            start = np.array(spec.starts[self.start], dtype=float)
+            metres, degrees = self.start_jitter
+            if not (metres or degrees):
+                return start
+            # Redraw a jitter that lands in a wall; the named start itself is free.
+            for _ in range(100):
+                dx, dy, dyaw = self.np_random.uniform(-1.0, 1.0, size=3) * (metres, metres, math.radians(degrees))
+                if spec.is_free(start[0] + dx, start[1] + dy):
+                    return np.array([start[0] + dx, start[1] + dy, math.remainder(start[2] + dyaw, math.tau)])
+            return start
         xmin, xmax, ymin, ymax = spec.bounds
         while True:
             x, y = self.np_random.uniform(xmin, xmax), self.np_random.uniform(ymin, ymax)

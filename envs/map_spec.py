@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -12,6 +14,12 @@ class Wall:
     """A vertical wall segment from ``start`` to ``end`` (metres, world frame) with a texture name.
 
     ``texture`` names a generated texture; ``None`` means an untextured (flat grey) wall.
+
+    ``texture_density`` is the knob that grades a map's difficulty: the share of the wall's length
+    that carries ``texture``. Below 1 the wall is cut into ``texture_period``-long stretches, each
+    starting with ``texture_density × texture_period`` metres of ``texture`` (a poster) followed by
+    ``gap_texture`` (plain, where a feature tracker finds nothing). A tracker driving along a wall of
+    density 0.3 keeps enough features; one turning towards it may not.
     """
 
     start: tuple[float, float]
@@ -19,6 +27,40 @@ class Wall:
     texture: str | None
     height: float = 2.5
     thickness: float = 0.1
+    texture_density: float = 1.0
+    texture_period: float = 3.0
+    gap_texture: str | None = "plain_white"
+
+    def __post_init__(self) -> None:
+        if not 0.0 <= self.texture_density <= 1.0:
+            raise ValueError(f"texture_density must lie in [0, 1], got {self.texture_density!r}")
+        if not (self.texture_period > 0 and math.isfinite(self.texture_period)):
+            raise ValueError(f"texture_period must be positive and finite, got {self.texture_period!r}")
+        for label in ("height", "thickness"):
+            value = getattr(self, label)
+            if not (value > 0 and math.isfinite(value)):
+                raise ValueError(f"wall {label} must be positive and finite, got {value!r}")
+
+    @property
+    def length(self) -> float:
+        """Length of the wall, metres."""
+        return math.dist(self.start, self.end)
+
+    def pieces(self) -> list[tuple[float, float, str | None]]:
+        """The wall's stretches ``(s0, s1, texture)`` in metres along it, from ``start``, by ``texture_density``."""
+        length = self.length
+        if self.texture_density >= 1.0 or self.texture == self.gap_texture:
+            return [(0.0, length, self.texture)]
+        if self.texture_density <= 0.0:
+            return [(0.0, length, self.gap_texture)]
+        pieces: list[tuple[float, float, str | None]] = []
+        textured = self.texture_density * self.texture_period
+        for s0 in np.arange(0.0, length, self.texture_period):
+            mid, end = min(s0 + textured, length), min(s0 + self.texture_period, length)
+            pieces.append((float(s0), float(mid), self.texture))
+            if end > mid + 1e-9:
+                pieces.append((float(mid), float(end), self.gap_texture))
+        return pieces
 
 
 @dataclass(frozen=True)
@@ -82,6 +124,65 @@ class MapSpec:
         margin = self.robot_radius
         occupied |= (px < xmin + margin) | (px > xmax - margin) | (py < ymin + margin) | (py > ymax - margin)
         return occupied
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready dict of the map (without the occupancy grid, which :meth:`from_dict` rebuilds)."""
+        data = asdict(self)
+        data.pop("occupancy")
+        return data
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> MapSpec:
+        """The map of a dict written by :meth:`to_dict` (or by hand: see ``docs/env.md``).
+
+        :param data: ``name``, ``walls`` (each ``start``, ``end``, ``texture`` and optional ``height``,
+            ``thickness``, ``texture_density``, ``texture_period``, ``gap_texture``), ``bounds``, and
+            optional ``floor_texture``, ``floor_patches``, ``starts``, ``goals``, ``resolution``, ``robot_radius``.
+        :raises ValueError: naming a missing or malformed entry.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"a map spec must be a JSON object, got {type(data).__name__}")
+        missing = {"name", "walls", "bounds"} - set(data)
+        if missing:
+            raise ValueError(f"map spec lacks {sorted(missing)}; it needs name, walls and bounds")
+        known = {f for f in cls.__dataclass_fields__ if f != "occupancy"}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"map spec has unknown entries {sorted(unknown)}; known: {sorted(known)}")
+        try:
+            walls = [
+                Wall(**{**w, "start": tuple(map(float, w["start"])), "end": tuple(map(float, w["end"]))})
+                for w in data["walls"]
+            ]
+            patches = [
+                FloorPatch(tuple(map(float, p["bounds"])), p.get("texture")) for p in data.get("floor_patches", [])
+            ]
+            fields = {k: v for k, v in data.items() if k not in ("walls", "floor_patches")}
+            fields["bounds"] = tuple(map(float, data["bounds"]))
+            fields["starts"] = {k: tuple(map(float, v)) for k, v in data.get("starts", {}).items()}
+            fields["goals"] = {k: tuple(map(float, v)) for k, v in data.get("goals", {}).items()}
+            spec = cls(walls=walls, floor_patches=patches, **fields)
+        except (KeyError, TypeError) as err:
+            raise ValueError(f"malformed map spec {data.get('name')!r}: {err}") from err
+        spec.check()
+        return spec
+
+    def check(self) -> None:
+        """Raise ``ValueError`` naming what is wrong: unknown textures, bad bounds, starts or goals in walls."""
+        from sb3_slamirl.envs.textures import TEXTURES
+
+        xmin, xmax, ymin, ymax = self.bounds
+        if not (xmin < xmax and ymin < ymax) or not all(math.isfinite(v) for v in self.bounds):
+            raise ValueError(f"map {self.name!r}: bounds {self.bounds} must be finite (xmin, xmax, ymin, ymax)")
+        names = {self.floor_texture, *(p.texture for p in self.floor_patches)}
+        names |= {t for w in self.walls for t in (w.texture, w.gap_texture)}
+        unknown = sorted(n for n in names - {None} if n not in TEXTURES)
+        if unknown:
+            raise ValueError(f"map {self.name!r}: unknown textures {unknown}; known: {sorted(TEXTURES)}")
+        for label, poses in (("start", self.starts), ("goal", self.goals)):
+            for key, pose in poses.items():
+                if len(pose) != (3 if label == "start" else 2) or not self.is_free(pose[0], pose[1]):
+                    raise ValueError(f"map {self.name!r}: {label} {key!r} at {pose} is not a free pose of the floor")
 
     def world_to_cell(self, x: float, y: float) -> tuple[int, int]:
         """``(row, col)`` of the cell holding world point ``(x, y)``."""

@@ -16,9 +16,12 @@ wall and floor a route crosses, and with the sharpness of its turns:
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
+import json
 import math
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 
@@ -29,130 +32,95 @@ MAP_NAMES: tuple[str, ...] = ("map1", "map2", "map3", "map4", "random", "texture
 
 _TEXTURED = tuple(f"poster{i}" for i in range(12)) + tuple(f"brick{i}" for i in range(4))
 _PLAIN_WALLS = ("plain_white", "plain_grey", "plain_beige")
+_RANDOM_DENSITIES = (1.0, 0.5)
+"""Texture densities of the random map's textured walls."""
 
 
-def _w(x0: float, y0: float, x1: float, y1: float, texture: str | None) -> Wall:
-    return Wall((float(x0), float(y0)), (float(x1), float(y1)), texture)
+def _w(x0: float, y0: float, x1: float, y1: float, texture: str | None, density: float = 1.0, **kwargs) -> Wall:
+    return Wall((float(x0), float(y0)), (float(x1), float(y1)), texture, texture_density=density, **kwargs)
+
+
+def _box(x0: float, y0: float, x1: float, y1: float, textures: list[str], density: float = 1.0) -> list[Wall]:
+    """The four walls of a rectangular room, counter-clockwise from its south wall."""
+    corners = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    return [_w(*p, *q, t, density) for p, q, t in zip(corners, corners[1:] + corners[:1], textures)]
 
 
 def _map1() -> MapSpec:
-    walls = [
-        _w(0, 0, 5, 0, "poster0"),
-        _w(5, 0, 10, 0, "poster1"),
-        _w(10, 0, 10, 4, "poster2"),
-        _w(10, 4, 10, 8, "brick0"),
-        _w(10, 8, 5, 8, "poster3"),
-        _w(5, 8, 0, 8, "poster4"),
-        _w(0, 8, 0, 4, "brick1"),
-        _w(0, 4, 0, 0, "poster5"),
-        _w(5, 3, 5, 5.5, "poster6"),
-    ]
+    # One textured hall; the goal lies nearly straight ahead: no turn a path follower makes breaks tracking.
+    walls = _box(0, 0, 12, 8, ["poster0", "poster1", "poster2", "brick0"])
     return MapSpec(
         name="map1",
         walls=walls,
-        bounds=(0.0, 10.0, 0.0, 8.0),
+        bounds=(0.0, 12.0, 0.0, 8.0),
         floor_texture="checker0",
-        starts={"S": (1.5, 4.0, 0.0)},
-        goals={"G": (8.5, 6.5), "G2": (8.5, 1.5)},
+        starts={"S": (1.5, 2.5, 0.0)},
+        goals={"G": (9.5, 3.5), "G2": (9.5, 6.0)},
     )
 
 
 def _map2() -> MapSpec:
-    walls = [
-        # Room A, x 0..6.
-        _w(0, 0, 6, 0, "poster0"),
-        _w(0, 8, 0, 0, "poster1"),
-        _w(6, 8, 0, 8, "poster2"),
-        _w(6, 0, 6, 3, "brick0"),
-        _w(6, 5.5, 6, 8, "poster3"),
-        # Corridor, y 3..5.5: one plain wall.
-        _w(6, 3, 10, 3, "plain_white"),
-        _w(10, 5.5, 6, 5.5, "poster4"),
-        # Room B, x 10..16.
-        _w(10, 0, 10, 3, "poster5"),
-        _w(10, 5.5, 10, 8, "brick1"),
-        _w(10, 0, 16, 0, "poster6"),
-        _w(16, 0, 16, 8, "poster7"),
-        _w(16, 8, 10, 8, "plain_beige"),
-    ]
+    # A textured hall with a partition to pass: the path bends twice, by about 30 degrees.
+    walls = _box(0, 0, 13, 6, ["poster0", "poster1", "poster2", "brick0"])
+    walls.append(_w(6, 6, 6, 3.5, "poster3"))
     return MapSpec(
         name="map2",
         walls=walls,
-        bounds=(0.0, 16.0, 0.0, 8.0),
+        bounds=(0.0, 13.0, 0.0, 6.0),
         floor_texture="checker1",
-        starts={"S": (1.5, 4.0, 0.0)},
-        goals={"G": (14.5, 4.0), "G2": (13.0, 7.0)},
+        starts={"S": (1.5, 3.0, 0.0)},
+        goals={"G": (10.5, 4.5), "G2": (11.0, 1.5)},
     )
 
 
 def _map3() -> MapSpec:
+    # An L-shaped hall: the bottom lane ends at a wall of sparse posters, and a 90-degree corner turns
+    # into a 3.5 m lane of sparse posters over a plain floor.
     walls = [
-        # Room A, 0..6 × 0..6, door east at y 2..4.5.
-        _w(0, 0, 6, 0, "poster0"),
-        _w(0, 6, 0, 0, "poster1"),
-        _w(6, 6, 0, 6, "poster2"),
-        _w(6, 0, 6, 2, "brick0"),
-        _w(6, 4.5, 6, 6, "poster3"),
-        # Corridor east (y 2..4.5) and north (x 9..11.5), plain but for a poster at the corner.
-        _w(6, 2, 11.5, 2, "plain_grey"),
-        _w(11.5, 2, 11.5, 4.5, "poster8"),
-        _w(11.5, 4.5, 11.5, 10, "plain_grey"),
-        _w(9, 4.5, 6, 4.5, "plain_white"),
-        _w(9, 10, 9, 4.5, "plain_white"),
-        # Room B, 7..14 × 10..14, door south at x 9..11.5.
-        _w(7, 10, 9, 10, "poster4"),
-        _w(11.5, 10, 14, 10, "poster5"),
-        _w(7, 14, 7, 10, "brick1"),
-        _w(14, 14, 7, 14, "poster6"),
-        _w(14, 10, 14, 14, "poster7"),
+        _w(0, 0, 13, 0, "poster0"),
+        _w(13, 0, 13, 12, "poster1", 0.15),
+        _w(13, 12, 9.5, 12, "poster2", 0.25),
+        _w(9.5, 12, 9.5, 6.5, "poster3", 0.25),
+        # The inner corner is cut at 45 degrees: a path round it needs no tighter turn than the robot's.
+        _w(9.5, 6.5, 8.0, 5, "poster5", 0.3),
+        _w(8.0, 5, 0, 5, "poster4"),
+        _w(0, 5, 0, 0, "brick0"),
     ]
     return MapSpec(
         name="map3",
         walls=walls,
-        bounds=(0.0, 14.0, 0.0, 14.0),
+        bounds=(0.0, 13.0, 0.0, 12.0),
         floor_texture="plain_floor",
-        floor_patches=[FloorPatch((0, 6, 0, 6), "checker0"), FloorPatch((7, 14, 10, 14), "checker2")],
-        starts={"S": (2.0, 1.5, math.pi / 2)},
-        goals={"G": (12.0, 12.0), "G2": (8.5, 13.0)},
+        floor_patches=[FloorPatch((0, 9.5, 0, 5), "checker0")],
+        starts={"S": (1.5, 2.5, 0.0)},
+        goals={"G": (11.25, 10.5), "G2": (11.25, 7.0)},
     )
 
 
 def _map4() -> MapSpec:
+    # A U-shaped hall: two 90-degree corners, the lanes after the first one sparse over a plain floor.
     walls = [
-        # Room A, 0..5 × 0..5, door east at y 1.5..3.5.
-        _w(0, 0, 5, 0, "poster0"),
-        _w(0, 5, 0, 0, "poster1"),
-        _w(5, 5, 0, 5, "brick0"),
-        _w(5, 0, 5, 1.5, "poster2"),
-        _w(5, 3.5, 5, 5, "poster3"),
-        # Corridor 1 east, y 1.5..3.5, 13 m of plain wall with one small poster.
-        _w(5, 1.5, 18, 1.5, "plain_white"),
-        _w(10, 3.5, 5, 3.5, "plain_white"),
-        _w(11, 3.5, 10, 3.5, "poster8"),
-        _w(16, 3.5, 11, 3.5, "plain_white"),
-        # Sharp turn north: corridor 2, x 16..18, y 3.5..14.
-        _w(18, 1.5, 18, 14, "plain_grey"),
-        _w(16, 7, 16, 3.5, "plain_grey"),
-        _w(16, 8, 16, 7, "poster9"),
-        _w(16, 12, 16, 8, "plain_grey"),
-        # Sharp turn west: corridor 3, y 12..14, x 6..16.
-        _w(18, 14, 6, 14, "plain_beige"),
-        _w(6, 12, 16, 12, "plain_beige"),
-        # Room B, 0..6 × 10..16, door east at y 12..14.
-        _w(6, 10, 6, 12, "poster4"),
-        _w(6, 16, 6, 14, "poster5"),
-        _w(0, 10, 6, 10, "brick1"),
-        _w(0, 16, 0, 10, "poster6"),
-        _w(6, 16, 0, 16, "poster7"),
+        _w(0, 0, 14, 0, "poster0"),
+        _w(14, 0, 14, 14, "poster1", 0.15),
+        _w(14, 14, 6, 14, "poster6", 0.2),
+        _w(6, 14, 0, 14, "poster2", 0.4),
+        _w(0, 14, 0, 9, "brick0", 0.4),
+        _w(0, 9, 7.0, 9, "poster3", 0.4),
+        # Both inner corners are cut at 45 degrees: a path round them needs no tighter turn than the robot's.
+        _w(7.0, 9, 8.5, 7.5, "poster7", 0.4),
+        _w(8.5, 7.5, 8.5, 6.5, "poster4", 0.4),
+        _w(8.5, 6.5, 7.0, 5, "poster8", 0.4),
+        _w(7.0, 5, 0, 5, "poster5"),
+        _w(0, 5, 0, 0, "brick1"),
     ]
     return MapSpec(
         name="map4",
         walls=walls,
-        bounds=(0.0, 18.0, 0.0, 16.0),
+        bounds=(0.0, 14.0, 0.0, 14.0),
         floor_texture="plain_floor",
-        floor_patches=[FloorPatch((0, 5, 0, 5), "checker0"), FloorPatch((0, 6, 10, 16), "checker1")],
-        starts={"S": (2.5, 1.2, math.pi / 2)},
-        goals={"G": (3.0, 13.0), "G2": (17.0, 8.0)},
+        floor_patches=[FloorPatch((0, 8.5, 0, 5), "checker0")],
+        starts={"S": (1.5, 2.5, 0.0)},
+        goals={"G": (2.5, 11.5), "G2": (11.25, 7.0)},
     )
 
 
@@ -182,11 +150,12 @@ def _random_map(seed: int) -> MapSpec:
         textures = list(rng.permutation(_TEXTURED))
         walls: list[Wall] = []
 
-        def texture(pool: list[str] = textures) -> str:
-            # Mostly textured, each texture at most once while any remain; some plain stretches.
+        def texture(pool: list[str] = textures) -> tuple[str, float]:
+            # Mostly textured, each texture at most once while any remain, half of them as sparse posters
+            # (the texture_density knob); some plain stretches.
             if rng.random() < 0.3 or not pool:
-                return str(rng.choice(_PLAIN_WALLS))
-            return str(pool.pop())
+                return str(rng.choice(_PLAIN_WALLS)), 1.0
+            return str(pool.pop()), float(rng.choice(_RANDOM_DENSITIES))
 
         corners = [(0.0, 0.0), (xmax, 0.0), (xmax, ymax), (0.0, ymax)]
         for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
@@ -197,15 +166,15 @@ def _random_map(seed: int) -> MapSpec:
                 if s1 - s0 > 1e-6:
                     a, b = s0 / length, s1 / length
                     walls.append(
-                        _w(x0 + a * (x1 - x0), y0 + a * (y1 - y0), x0 + b * (x1 - x0), y0 + b * (y1 - y0), texture())
+                        _w(x0 + a * (x1 - x0), y0 + a * (y1 - y0), x0 + b * (x1 - x0), y0 + b * (y1 - y0), *texture())
                     )
         for _ in range(int(rng.integers(2, 5))):
             length = float(rng.uniform(2.0, 5.0))
             x, y = float(rng.uniform(2.0, xmax - 2.0)), float(rng.uniform(2.0, ymax - 2.0))
             if rng.random() < 0.5:
-                walls.append(_w(x, y, min(x + length, xmax - 1.5), y, texture()))
+                walls.append(_w(x, y, min(x + length, xmax - 1.5), y, *texture()))
             else:
-                walls.append(_w(x, y, x, min(y + length, ymax - 1.5), texture()))
+                walls.append(_w(x, y, x, min(y + length, ymax - 1.5), *texture()))
         floor = "checker0" if rng.random() < 0.5 else "plain_floor"
         patches = [] if floor == "checker0" else [FloorPatch((0.0, xmax / 2, 0.0, ymax), "checker1")]
         spec = MapSpec(
@@ -220,13 +189,13 @@ def _random_map(seed: int) -> MapSpec:
 
 
 def _start_facing_texture(spec: MapSpec, rng: np.random.Generator) -> tuple[float, float, float] | None:
-    """A pose 3 m in front of a textured wall, facing it with nothing in between, so a tracker can
+    """A pose 3 m in front of a fully textured wall, facing it with nothing in between, so a tracker can
     initialise there (it then glides towards the wall); None when no wall qualifies."""
     candidates = []
     for wall in spec.walls:
         a, b = np.asarray(wall.start), np.asarray(wall.end)
         length = float(np.linalg.norm(b - a))
-        if wall.texture not in _TEXTURED or length < 2.0:
+        if wall.texture not in _TEXTURED or wall.texture_density < 1.0 or length < 2.0:
             continue
         mid, normal = (a + b) / 2, np.array([a[1] - b[1], b[0] - a[0]]) / length
         for side in (1.0, -1.0):
@@ -270,3 +239,41 @@ def make_map(name: str, seed: int = 0) -> MapSpec:
     if name not in builders:
         raise ValueError(f"unknown map_name {name!r}; valid choices: {list(MAP_NAMES)}")
     return builders[name]()
+
+
+def load_map_spec(source: MapSpec | str | Path, seed: int = 0) -> MapSpec:
+    """A map from a built-in name, a :class:`MapSpec`, or a file of your own.
+
+    :param source: a name of :data:`MAP_NAMES`; a ``MapSpec``; the path of a ``.json`` file holding
+        :meth:`MapSpec.to_dict`'s fields; or the path of a ``.py`` file that defines ``MAP_SPEC``, a
+        ``MapSpec`` (see ``docs/env.md`` for an example with the ``texture_density`` knob).
+    :param seed: seed of the ``random`` map.
+    :raises ValueError: an unknown name, a malformed file or a map whose textures or poses are invalid.
+    :raises FileNotFoundError: a path that does not exist.
+    """
+    if isinstance(source, MapSpec):
+        source.check()
+        return source
+    text = str(source)
+    if text in MAP_NAMES:
+        return make_map(text, seed=seed)
+    path = Path(text)
+    if path.suffix not in (".json", ".py"):
+        raise ValueError(f"unknown map {text!r}: expected one of {list(MAP_NAMES)} or a .json or .py map file")
+    if not path.is_file():
+        raise FileNotFoundError(f"map file {path} does not exist")
+    if path.suffix == ".json":
+        try:
+            data = json.loads(path.read_text())
+        except json.JSONDecodeError as err:
+            raise ValueError(f"map file {path} is not valid JSON: {err}") from err
+        return MapSpec.from_dict(data)
+    module_spec = importlib.util.spec_from_file_location(f"_slamirl_map_{path.stem}", path)
+    assert module_spec is not None and module_spec.loader is not None
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    spec = getattr(module, "MAP_SPEC", None)
+    if not isinstance(spec, MapSpec):
+        raise ValueError(f"map file {path} must define MAP_SPEC, a sb3_slamirl.envs.MapSpec; got {type(spec).__name__}")
+    spec.check()
+    return spec

@@ -206,26 +206,33 @@ class CameraWorld:
                 continue
             d = (b - a) / length
             n = np.array([-d[1], d[0], 0.0])
-            size = TEXTURES[wall.texture].size_m if wall.texture else (1.0, 1.0)
-            # Walls sharing a texture start at different places in it, so their views differ.
-            u_start = (index * 1.37) % size[0]
             half = wall.thickness / 2.0
-            meshes = [
-                # +n face: the viewer stands on the +n side, u runs along -d (the viewer's right).
-                _quad_mesh(b + half * n, -d, up, length, wall.height, size, u_start),
-                _quad_mesh(a - half * n, d, up, length, wall.height, size, u_start),
-                # End caps.
-                _quad_mesh(a + half * n, -n, up, wall.thickness, wall.height, size, u_start),
-                _quad_mesh(b - half * n, n, up, wall.thickness, wall.height, size, u_start),
-            ]
-            merged: tuple[list, list, list, list] = ([], [], [], [])
-            for vertices, indices, uvs, normals in meshes:
-                offset = len(merged[0])
-                merged[0].extend(vertices)
-                merged[1].extend(i + offset for i in indices)
-                merged[2].extend(uvs)
-                merged[3].extend(normals)
-            self._add_mesh(merged, wall.texture)
+            pieces = wall.pieces()
+            for k, (s0, s1, texture) in enumerate(pieces):
+                size = TEXTURES[texture].size_m if texture else (1.0, 1.0)
+                # Walls sharing a texture start at different places in it, so their views differ; the
+                # stretches of one wall continue its texture where the previous stretch left off.
+                u_start = (index * 1.37 + s0) % size[0]
+                u_back = (index * 1.37 + length - s1) % size[0]
+                p0, p1 = a + s0 * d, a + s1 * d
+                meshes = [
+                    # +n face: the viewer stands on the +n side, u runs along -d (the viewer's right).
+                    _quad_mesh(p1 + half * n, -d, up, s1 - s0, wall.height, size, u_back),
+                    _quad_mesh(p0 - half * n, d, up, s1 - s0, wall.height, size, u_start),
+                ]
+                # End caps, at the wall's two ends only.
+                if k == 0:
+                    meshes.append(_quad_mesh(a + half * n, -n, up, wall.thickness, wall.height, size, u_start))
+                if k == len(pieces) - 1:
+                    meshes.append(_quad_mesh(b - half * n, n, up, wall.thickness, wall.height, size, u_start))
+                merged: tuple[list, list, list, list] = ([], [], [], [])
+                for vertices, indices, uvs, normals in meshes:
+                    offset = len(merged[0])
+                    merged[0].extend(vertices)
+                    merged[1].extend(i + offset for i in indices)
+                    merged[2].extend(uvs)
+                    merged[3].extend(normals)
+                self._add_mesh(merged, texture)
         xmin, xmax, ymin, ymax = spec.bounds
         floor_patches = [((xmin, xmax, ymin, ymax), spec.floor_texture, 0.0)]
         floor_patches += [(patch.bounds, patch.texture, _FLOOR_PATCH_Z) for patch in spec.floor_patches]

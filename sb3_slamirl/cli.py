@@ -16,7 +16,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "expert": ("sb3_slamirl.expert", "learn the RL expert (Algorithm 2 reward) offline and write mu_E"),
     "irl": ("sb3_slamirl.irl.run", "run max-margin IRL (Algorithm 1) from the expert's artefacts"),
     "evaluate": ("sb3_slamirl.evaluation", "steps to SLAM failure for random, expert and IRL agents (Fig. 3)"),
-    "navigate": ("sb3_slamirl.navigation.run", "one goal-navigation run with a regular or SLAM-safe planner"),
+    "navigate": ("sb3_slamirl.navigation.run", "goal-navigation runs with a regular, SLAM-safe or oracle planner"),
+    "certify": ("sb3_slamirl.navigation.certify", "oracle and regular runs per map: is it hard but passable?"),
     "reproduce": ("sb3_slamirl.reproduce", "the whole pipeline and the report with Tables 2, 3 and Fig. 3"),
 }
 

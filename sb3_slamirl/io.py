@@ -59,6 +59,19 @@ def read_json(path: str | os.PathLike, what: str = "file") -> Any:
         raise ValueError(f"{what} {path} is corrupt (not valid JSON): {err}") from err
 
 
+def readable(*paths: str | os.PathLike) -> bool:
+    """True when every path exists and every JSON among them parses: an artefact a later run can reuse."""
+    for path in map(Path, paths):
+        if not path.is_file():
+            return False
+        if path.suffix == ".json":
+            try:
+                read_json(path)
+            except ValueError:
+                return False
+    return True
+
+
 def write_npz(path: str | os.PathLike, **arrays: np.ndarray) -> None:
     """Write arrays to a compressed ``.npz``, atomically."""
     with atomic_path(path) as tmp:

@@ -485,7 +485,10 @@ class Recorder:
                 if not _low_texture(texture):
                     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="wheat", alpha=0.5, lw=0, zorder=0))
             for wall in spec.walls:
-                ax.plot(*zip(wall.start, wall.end), color="silver" if _low_texture(wall.texture) else "black", lw=2.5)
+                a, b = np.asarray(wall.start), np.asarray(wall.end)
+                for s0, s1, texture in wall.pieces():  # sparse posters: textured and plain stretches
+                    p0, p1 = a + (b - a) * s0 / wall.length, a + (b - a) * s1 / wall.length
+                    ax.plot(*zip(p0, p1), color="silver" if _low_texture(texture) else "black", lw=2.5)
             for name, (x, y, yaw) in spec.starts.items():
                 ax.annotate("", (x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), (x, y), arrowprops={"arrowstyle": "->"})
                 ax.plot(x, y, "k^", ms=8)

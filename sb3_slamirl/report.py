@@ -7,10 +7,10 @@ from collections import defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-from scipy.stats import binomtest, fisher_exact
+from scipy.stats import fisher_exact
 
 from sb3_slamirl.io import atomic_path, read_json
+from sb3_slamirl.navigation.certify import success_table
 
 if TYPE_CHECKING:
     from sb3_slamirl.reproduce import Reproduction
@@ -27,49 +27,12 @@ PAPER_TABLE3 = {  # success % over 10 runs (paper, Table 3); the paper has no re
 }
 
 
-def wilson_interval(successes: int, runs: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Wilson score interval of a success rate, as fractions.
-
-    :param successes: successful runs.
-    :param runs: all runs (at least 1).
-    :param confidence: interval level.
-    """
-    if runs < 1 or not 0 <= successes <= runs:
-        raise ValueError(f"need 0 <= successes <= runs and runs >= 1, got successes={successes}, runs={runs}")
-    ci = binomtest(successes, runs).proportion_ci(confidence_level=confidence, method="wilson")
-    return float(ci.low), float(ci.high)
-
-
 def table3(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Success counts, rates and Wilson 95 % intervals per (map, planner), with the end reasons.
+    """Success counts, rates and Wilson 95 % intervals per (map, planner), with the end reasons and the paper's rate.
 
     :param results: navigation results (``NavigationResult.to_dict()``).
     """
-    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
-    for r in results:
-        groups[(r["map_name"], r["planner"])].append(r)
-    rows = []
-    for (map_name, planner), runs in sorted(groups.items()):
-        k = sum(bool(r["success"]) for r in runs)
-        low, high = wilson_interval(k, len(runs))
-        reasons: dict[str, int] = defaultdict(int)
-        for r in runs:
-            reasons[r["reason"]] += 1
-        rows.append(
-            {
-                "map": map_name,
-                "planner": planner,
-                "runs": len(runs),
-                "success": k,
-                "failures": len(runs) - k,
-                "rate": k / len(runs),
-                "wilson95": (low, high),
-                "mean_steps": float(np.mean([r["steps"] for r in runs])),
-                "reasons": dict(reasons),
-                "paper_rate": PAPER_TABLE3.get((map_name, planner)),
-            }
-        )
-    return rows
+    return [{**row, "paper_rate": PAPER_TABLE3.get((row["map"], row["planner"]))} for row in success_table(results)]
 
 
 def table3_markdown(rows: list[dict[str, Any]]) -> str:
@@ -159,8 +122,10 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
         "",
         "## Table 3: goal navigation",
         "",
-        "Success: the true position ends within the goal radius before the tracker is LOST. The paper ran "
-        "10 runs per map and had no regular-planner row.",
+        "Success: the true position ends within the goal radius before the tracker is LOST. Run k starts from "
+        "the map's start jittered by its seed. The paper ran 10 runs per map and had no regular-planner row. "
+        "The oracle row is an upper bound, not a robot's planner: it drives on the true pose and simulates each "
+        "candidate motion, tracker included, before taking it.",
         "",
         table3_markdown(rows),
         *comparisons(rows),

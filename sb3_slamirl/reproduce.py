@@ -6,7 +6,7 @@ Stages, each a ``slamirl`` subcommand run in-process with its outputs under ``--
 2. ``expert``    TabularQ offline with Algorithm 2's reward, and μ_E (section 3.3);
 3. ``irl``       max-margin IRL, Algorithm 1, and Table 2;
 4. ``evaluate``  steps to SLAM failure of the random, expert and IRL agents (Fig. 3);
-5. ``navigate``  goal navigation on four maps with the regular, RL and IRL planners (Table 3);
+5. ``navigate``  goal navigation on four maps with the regular, RL, IRL and oracle planners (Table 3);
 6. the report, ``report.md``, with the paper's numbers side by side.
 
 A stage whose artefacts are present and readable is reused, not recomputed, and the report says so;
@@ -23,9 +23,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_slamirl.io import read_json, write_json
+from sb3_slamirl.io import read_json, readable, write_json
 
-PLANNERS = ("regular", "rl", "irl")
+PLANNERS = ("regular", "rl", "irl", "oracle")
 NAV_MAPS = ("map1", "map2", "map3", "map4")
 
 
@@ -120,19 +120,6 @@ def run_subcommand(name: str, argv: list[str]) -> int:
     return code
 
 
-def _readable(*paths: Path) -> bool:
-    """True when every path exists and every JSON among them parses."""
-    for path in paths:
-        if not path.is_file():
-            return False
-        if path.suffix == ".json":
-            try:
-                read_json(path)
-            except ValueError:
-                return False
-    return True
-
-
 def navigation_run(
     map_name: str,
     planner: str,
@@ -144,7 +131,8 @@ def navigation_run(
 ) -> dict[str, Any]:
     """One ``slamirl navigate`` run, its result written to ``out`` at once (a pool job).
 
-    :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for ``regular``.
+    :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for the
+        ``regular`` and ``oracle`` planners.
     """
     from sb3_slamirl.episodes import cached_model
     from sb3_slamirl.navigation.run import navigate
@@ -228,14 +216,14 @@ class Reproduction:
     def collect(self) -> None:
         p = self.profile
         summary = self.data_dir / "summary.json"
-        done = _readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
+        done = readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
         argv = ["--out", str(self.data_dir), "-n", str(p.n_transitions), "--maps", *p.collect_maps]
         argv += ["--width", str(p.width), "--height", str(p.height), "--max-steps", str(p.max_steps)]
         argv += ["--workers", str(self.workers), "--seed", str(self.seed)]
         self._stage("collect", done, argv)
 
     def expert(self) -> None:
-        done = _readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
+        done = readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
         argv = ["--data", str(self.data_dir), "--out", str(self.expert_dir), "--seed", str(self.seed)]
         argv += ["--episodes", str(self.profile.expert_episodes), "--workers", str(self.workers)]
         self._stage("expert", done, argv)
@@ -243,7 +231,7 @@ class Reproduction:
     def irl(self) -> None:
         p = self.profile
         summary = self.irl_dir / "summary.json"
-        done = _readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
+        done = readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
         argv = ["--expert", str(self.expert_dir), "--data", str(self.data_dir), "--out", str(self.irl_dir)]
         argv += ["--max-iterations", str(p.irl_iterations), "--episodes", str(p.irl_episodes)]
         argv += ["--eval-episodes", str(p.irl_eval_episodes), "--seed", str(self.seed), "--workers", str(self.workers)]
@@ -252,7 +240,7 @@ class Reproduction:
         self._stage("irl", done, argv)
 
     def evaluate(self) -> None:
-        done = _readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
+        done = readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
         argv = ["--episodes", str(self.profile.eval_episodes), "--data", str(self.data_dir)]
         argv += ["--expert", str(self.expert_dir / "expert.zip"), "--irl", str(self._irl_model())]
         argv += [
@@ -273,15 +261,15 @@ class Reproduction:
         from tqdm import tqdm
 
         from sb3_slamirl.episodes import EpisodePool, portable
-        from sb3_slamirl.navigation.run import load_model, load_threshold
+        from sb3_slamirl.navigation.run import LEARNT_PLANNERS, load_model, load_threshold
 
         p = self.profile
         start = time.perf_counter()
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
         paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
-        todo = [i for i, path in enumerate(paths) if not _readable(path)]
+        todo = [i for i, path in enumerate(paths) if not readable(path)]
         model_paths = {"rl": self.expert_dir / "expert.zip", "irl": self._irl_model()}
-        planners = {runs[i][1] for i in todo} - {"regular"}
+        planners = {runs[i][1] for i in todo} & set(LEARNT_PLANNERS)
         models, thresholds = {}, {}
         for planner in sorted(planners):  # loaded, with their thresholds, only for runs not reused
             model = load_model(planner, model_paths[planner])
@@ -353,7 +341,7 @@ def run(args: argparse.Namespace) -> int:
         profile = Profile(**{**asdict(profile), "nav_runs": args.nav_runs})
     saved = args.out / "profile.json"
     # More navigation runs only add runs, so a folder made with fewer stays valid.
-    if _readable(saved) and _without_nav_runs(read_json(saved)) != _without_nav_runs(asdict(profile)):
+    if readable(saved) and _without_nav_runs(read_json(saved)) != _without_nav_runs(asdict(profile)):
         raise ValueError(
             f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
         )

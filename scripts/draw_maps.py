@@ -37,9 +37,12 @@ def draw(name: str, out_dir: Path, seed: int) -> Path:
         plain = patch.texture is None or TEXTURES[patch.texture].low_texture
         plan.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="#eeeeee" if plain else "#d8e8d0"))
     for wall in spec.walls:
-        plain = wall.texture is None or TEXTURES[wall.texture].low_texture
-        xs, ys = zip(wall.start, wall.end)
-        plan.plot(xs, ys, color="#999999" if plain else "#c0392b", lw=1.5 if plain else 3, solid_capstyle="butt")
+        (ax, ay), (bx, by) = wall.start, wall.end
+        for s0, s1, texture in wall.pieces():  # a wall of texture_density < 1 alternates posters and plain
+            plain = texture is None or TEXTURES[texture].low_texture
+            f0, f1 = s0 / wall.length, s1 / wall.length
+            xs, ys = (ax + f0 * (bx - ax), ax + f1 * (bx - ax)), (ay + f0 * (by - ay), ay + f1 * (by - ay))
+            plan.plot(xs, ys, color="#999999" if plain else "#c0392b", lw=1.5 if plain else 3, solid_capstyle="butt")
     for label, (x, y, *_) in [*spec.starts.items(), *spec.goals.items()]:
         plan.plot(x, y, "o", color="#2e86de" if label.startswith("S") else "#27ae60", ms=9)
         plan.annotate(label, (x, y), ha="center", va="center", fontsize=6, color="white", weight="bold")

@@ -1,5 +1,7 @@
 """ActiveSlamEnv with real pybullet rendering and the real tracker, at small resolutions."""
 
+import json
+
 import gymnasium
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from stable_baselines3.common.vec_env import SubprocVecEnv
 
 import sb3_slamirl
 from sb3_slamirl import FEATURE_NAMES
-from sb3_slamirl.envs import ActiveSlamEnv, decode_action, encode_action
+from sb3_slamirl.envs import ActiveSlamEnv, decode_action, encode_action, make_map
 from sb3_slamirl.recording import Recorder
 
 SMALL = {"width": 160, "height": 120, "frames_per_step": 2}
@@ -18,7 +20,9 @@ SMALL = {"width": 160, "height": 120, "frames_per_step": 2}
 
 @pytest.mark.parametrize("map_name", ["map1", "map2", "map3", "map4", "random"])
 def test_both_checkers_pass_on_every_map(map_name):
-    env = gymnasium.make(sb3_slamirl.ENV_ID, map_name=map_name, max_steps=10, **SMALL)
+    # At the env's own resolution: map3's and map4's starts look down 11 m lanes, and at 160x120 their
+    # far walls are too small for the tracker to initialise reliably.
+    env = gymnasium.make(sb3_slamirl.ENV_ID, map_name=map_name, max_steps=10, frames_per_step=2)
     gym_check_env(env.unwrapped)
     sb3_check_env(env.unwrapped)
     env.close()
@@ -75,8 +79,10 @@ def test_actions_decode_to_direction_and_turn():
 
 
 def test_a_wall_stops_the_robot_short():
-    # From S (1.5, 4) facing east, the partition wall at x = 5 is 3.5 m ahead: 2 m steps reach it.
-    env = ActiveSlamEnv("map1", step_length=2.0, **SMALL)
+    # Facing map1's north wall (y = 8) from 3.5 m: 2 m steps reach it.
+    spec = make_map("map1")
+    spec.starts["S"] = (6.0, 4.5, np.pi / 2)
+    env = ActiveSlamEnv(map_spec=spec, step_length=2.0, **SMALL)
     env.reset(seed=0)
     collided = False
     for _ in range(3):
@@ -85,7 +91,7 @@ def test_a_wall_stops_the_robot_short():
         assert env.map_spec.is_free(x, y)
         if info["collision"]:
             collided = True
-            assert info["distance_m"] < 2.0 and x < 5.0
+            assert info["distance_m"] < 2.0 and y < 8.0
             break
         if terminated:
             break
@@ -144,3 +150,48 @@ def test_runs_under_subproc_vec_env():
     obs, rewards, _, infos = vec.step(np.array([18, 55]))
     assert rewards.shape == (2,) and len(infos) == 2 and "features" in infos[0]
     vec.close()
+
+
+def test_snapshot_and_restore_are_exact():
+    env = ActiveSlamEnv("map1", actuation_noise=0.1, **SMALL)
+    env.reset(seed=3)
+    env.step(encode_action(+1, 6.0))
+    snapshot = env.snapshot()
+    first = [env.step(a) for a in (encode_action(+1, 13.5), encode_action(-1, -9.0))]
+    env.restore(snapshot)
+    again = [env.step(a) for a in (encode_action(+1, 13.5), encode_action(-1, -9.0))]
+    for a, b in zip(first, again):
+        assert data_equivalence(a, b, exact=True)
+    # The snapshot stays reusable, and a different action from it gives a different outcome.
+    env.restore(snapshot)
+    other = env.step(encode_action(+1, -13.5))
+    assert not np.array_equal(other[4]["pose_gt"], first[0][4]["pose_gt"])
+    with pytest.raises(ValueError, match="not an ActiveSlamEnv snapshot"):
+        env.restore({"pose": np.zeros(3)})
+    env.close()
+
+
+def test_seeds_jitter_the_start_within_its_bounds():
+    env = ActiveSlamEnv("map1", start_jitter=(0.3, 10.0), **SMALL)
+    start = np.array(env.map_spec.starts["S"])
+    poses = [env.reset(seed=seed)[1]["start_pose"] for seed in range(3)]
+    assert len({tuple(np.round(p, 6)) for p in poses}) == 3
+    for pose in poses:
+        assert np.all(np.abs(pose[:2] - start[:2]) <= 0.3 + 1e-9)
+        assert abs(np.degrees(pose[2] - start[2])) <= 10.0 + 1e-9
+    assert np.allclose(ActiveSlamEnv("map1", **SMALL).reset(seed=0)[1]["start_pose"], start)
+    with pytest.raises(ValueError, match="start_jitter"):
+        ActiveSlamEnv("map1", start_jitter=(-1.0, 0.0), **SMALL)
+    env.close()
+
+
+def test_a_users_own_map_spec_runs_through_the_env(tmp_path):
+    spec = make_map("map1")
+    spec.name = "my_hall"
+    path = tmp_path / "my_hall.json"
+    path.write_text(json.dumps(spec.to_dict()))
+    env = gymnasium.make(sb3_slamirl.ENV_ID, map_spec=path, max_steps=3, **SMALL)
+    _, info = env.reset(seed=0)
+    assert env.unwrapped.map_name == "my_hall" and info["tracker_state"] == "OK"
+    assert env.step(encode_action(+1, 0.0))[4]["tracker_state"] in {"OK", "POOR", "LOST"}
+    env.close()

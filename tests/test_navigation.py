@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 from collections.abc import Iterator
 from types import SimpleNamespace
 
@@ -248,3 +249,61 @@ def test_threshold_from_logged_transitions(table_one_model: TabularQ) -> None:
     data = SimpleNamespace(observations=observations, actions=actions, terminations=failed)
     choice = threshold_from_transitions(table_one_model, data, fold)
     assert -0.8 < choice.threshold < 0.5 and choice.youden_j == 1.0
+
+
+def _plain_corner() -> MapSpec:
+    """A room whose only texture is the poster ahead of the start; the goal lies to the left, by plain walls."""
+    walls = [
+        Wall((0, 0), (6, 0), "plain_grey"),
+        Wall((6, 0), (6, 6), "poster0"),
+        Wall((6, 6), (0, 6), "plain_white"),
+        Wall((0, 6), (0, 0), "plain_grey"),
+    ]
+    return MapSpec(
+        "plain_corner", walls, (0, 6, 0, 6), "plain_floor", starts={"S": (3.0, 2.0, 0.0)}, goals={"G": (2.0, 5.0)}
+    )
+
+
+def test_oracle_gets_through_where_the_regular_planner_loses_the_tracker() -> None:
+    exact = {"actuation_noise": 0.0, "start_jitter": (0.0, 0.0)}
+    regular = navigate(_plain_corner(), "regular", seed=0, max_steps=3, **exact)
+    assert regular.reason == "SLAM lost" and regular.steps == 1  # its sharp turn faces the plain walls
+    oracle = navigate(_plain_corner(), "oracle", seed=0, max_steps=3, **exact)
+    assert oracle.reason == "step cap" and oracle.steps == 3 and oracle.n_simulations >= 3
+    assert oracle.final_distance_m < regular.final_distance_m
+
+
+def test_oracle_leaves_the_env_as_it_found_it() -> None:
+    from sb3_slamirl.navigation.planners import OraclePlanner
+
+    env = ActiveSlamEnv(map_spec=_plain_corner(), actuation_noise=0.05)
+    obs, info = env.reset(seed=1)
+    before = env.snapshot()
+    oracle = OraclePlanner(env.map_spec, (2.0, 5.0), ActionTable.from_env(env), env.step_length, env, max_simulations=4)
+    oracle.plan(info["pose_gt"])
+    decision = oracle.act(obs, info["pose_gt"])
+    after = env.snapshot()
+    assert oracle.n_simulations == 4 and 0 <= decision.action < 74
+    assert np.array_equal(before["pose"], after["pose"]) and before["rng"] == after["rng"]
+    assert before["frame_index"] == after["frame_index"] and np.array_equal(before["ids_before"], after["ids_before"])
+    env.close()
+
+
+def test_a_users_own_map_runs_through_navigate_and_the_certification(tmp_path) -> None:
+    from sb3_slamirl.io import read_json
+    from sb3_slamirl.navigation.certify import certify
+
+    path = tmp_path / "plain_corner.json"
+    path.write_text(json.dumps(_plain_corner().to_dict()))
+    rows = certify([str(path)], runs=2, planners=("regular",), out=tmp_path / "certify", workers=1)
+    assert rows[0]["map"] == "plain_corner" and rows[0]["runs"] == 2 and rows[0]["planner"] == "regular"
+    runs = [read_json(tmp_path / "certify" / "runs" / f"plain_corner_regular_seed{s}.json") for s in (0, 1)]
+    assert runs[0]["start_pose"] != runs[1]["start_pose"]  # seeds jitter the start
+    assert {"success", "reason", "steps", "trajectory_gt"} <= set(runs[0])
+    assert "| plain_corner | regular | 2 |" in (tmp_path / "certify" / "certification.md").read_text()
+    # A rerun reuses the finished runs instead of redoing them.
+    stamp = (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns
+    certify([str(path)], runs=2, planners=("regular",), out=tmp_path / "certify", workers=1)
+    assert (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns == stamp
+    with pytest.raises(ValueError, match="unknown certification planners \\['irl'\\]"):
+        certify([str(path)], planners=("irl",), out=tmp_path / "other")

@@ -3,7 +3,8 @@ import argparse
 import pytest
 
 from sb3_slamirl.io import write_json
-from sb3_slamirl.report import comparisons, table3, table3_markdown, wilson_interval
+from sb3_slamirl.navigation.certify import wilson_interval
+from sb3_slamirl.report import comparisons, table3, table3_markdown
 from sb3_slamirl.reproduce import QUICK, run
 
 

@@ -16,8 +16,12 @@ def map1() -> CameraWorld:
     world.close()
 
 
+_START = (6.0, 4.5, math.pi / 2)
+"""3.5 m in front of map1's textured north wall, facing it."""
+
+
 def _forward(world: CameraWorld, n: int, step: float = 0.1) -> list[tuple[float, float, float]]:
-    x, y, yaw = world.map_spec.starts["S"]
+    x, y, yaw = _START
     return [(x + i * step * math.cos(yaw), y + i * step * math.sin(yaw), yaw) for i in range(n)]
 
 

@@ -29,9 +29,9 @@ def test_camera_matrix_and_pose_reproject_the_rendered_geometry(world):
     rays = np.linalg.inv(K) @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
     points = (T[:3, :3] @ (rays * depth.ravel()) + T[:3, 3:]).T
     hit = depth.ravel() < FAR_M * 0.99
-    # Facing south-east from (2, 2): the floor, the south wall's face (y = 0.05), the east wall's (x = 9.95).
+    # Facing south-east from (2, 2): the floor, the south wall's face (y = 0.05), the east wall's (x = 11.95).
     explained = (
-        (np.abs(points[:, 2]) < 1e-3) | (np.abs(points[:, 1] - 0.05) < 1e-3) | (np.abs(points[:, 0] - 9.95) < 1e-3)
+        (np.abs(points[:, 2]) < 1e-3) | (np.abs(points[:, 1] - 0.05) < 1e-3) | (np.abs(points[:, 0] - 11.95) < 1e-3)
     )
     assert explained[hit].mean() > 0.99
     assert np.allclose(T[:3, 3], [x, y, world.camera_height])

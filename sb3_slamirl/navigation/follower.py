@@ -20,7 +20,7 @@ from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.path import GlobalPath, inflate, points_free
 
-_COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
+COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
 _CLEARANCE_PENALTY = 5.0  # metres: ranks an action that grazes a wall after those that keep clear
 _BUMP_RADIUS = 0.3  # metres: a bump blocks similar motions started this close to it
 _BUMP_COS = math.cos(math.radians(30.0))  # ... whose direction is within 30 degrees of the bumped one
@@ -174,7 +174,7 @@ class WaypointFollower:
             if self._cautious is not None:
                 grazing |= ~points_free(self._cautious, mid).reshape(grazing.shape)
         blocked |= self._bumped(start, nxt)
-        return nxt, cost + _COLLISION_PENALTY * blocked + _CLEARANCE_PENALTY * grazing
+        return nxt, cost + COLLISION_PENALTY * blocked + _CLEARANCE_PENALTY * grazing
 
     def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
         """Which motions from ``start`` to ``nxt`` repeat a remembered bump."""
@@ -222,7 +222,7 @@ class WaypointFollower:
         cost = cost1 + (self._continuation_cost(first, targets[1:], keep) if horizon > 1 else 0.0)
         goal = self.path.goal
         reached = np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < self.goal_radius
-        reached &= cost1 < _COLLISION_PENALTY
+        reached &= cost1 < COLLISION_PENALTY
         cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
         return cost
 

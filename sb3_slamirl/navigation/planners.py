@@ -1,23 +1,26 @@
-"""Regular and SLAM-safe planners: follow the global path, optionally gated by the learned Q.
+"""Regular, SLAM-safe and oracle planners: follow the global path, optionally gated by the learned Q.
 
-Both follow the same smoothed global path with the same :class:`WaypointFollower`. The
+All follow the same smoothed global path with the same :class:`WaypointFollower`. The
 SLAM-safe planner looks up Q(current state, action) for the path-following action; below the
 threshold the action is unsafe, so the robot stops (does not execute it) and instead executes the
 safe action best aligned with the global path, backward moves included. When that detour takes
 it more than ``replan_distance`` from the path, it replans from where it believes it is.
+
+The :class:`OraclePlanner` is the upper bound of Table 3, never a robot's planner: it reads the
+true pose and simulates candidate motions on snapshots of the env, tracker included.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
-from sb3_slamirl.navigation.follower import ActionTable, WaypointFollower
+from sb3_slamirl.navigation.follower import COLLISION_PENALTY, ActionTable, WaypointFollower
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 
 _BUMPED = OBSERVATION_NAMES.index("bumped")
@@ -99,6 +102,7 @@ class RegularPlanner:
         self.n_replans = 0
         self.bumps: list[tuple[float, float, float, float]] = []
         self._last: tuple[np.ndarray, int] | None = None
+        self._moves: list[tuple[float, float, float, int]] = []  # (x, y, yaw, action) of every decision
 
     @property
     def path(self) -> GlobalPath:
@@ -131,6 +135,30 @@ class RegularPlanner:
         vector = observation["vector"] if isinstance(observation, dict) else observation
         if self._last is not None and self.follower is not None and float(np.asarray(vector)[_BUMPED]) > 0.5:
             self.follower.note_bump(pose, *self._last)
+
+    def _repeat_penalty(self, pose: np.ndarray) -> np.ndarray:
+        """Cost added to moves already made from about here (and to moves like them), once per earlier visit.
+
+        Back at a pose it left before, the robot is in a loop: with the look-ahead's ranking unchanged
+        it would shuttle between the same two poses until the run counts as stuck. Penalising the
+        moves that closed the loop makes it try the next-best safe plan instead.
+        """
+        penalty = np.zeros(len(self.actions))
+        for x, y, yaw, action in self._moves:
+            if (
+                math.hypot(pose[0] - x, pose[1] - y) > _REVISIT_M
+                or abs(math.remainder(pose[2] - yaw, math.tau)) > _REVISIT_YAW
+            ):
+                continue
+            similar = (self.actions.directions == self.actions.directions[action]) & (
+                np.abs(self.actions.turns_deg - self.actions.turns_deg[action]) <= _SIMILAR_TURN_DEG
+            )
+            penalty[similar] += _REPEAT_PENALTY_M
+        return penalty
+
+    def _remember(self, pose: np.ndarray, action: int) -> None:
+        self._last = (np.asarray(pose, dtype=float).copy(), action)
+        self._moves.append((*self._last[0], action))
 
     def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
         """The action to take now: the best-aligned with the path.
@@ -191,27 +219,6 @@ class SlamSafePlanner(RegularPlanner):
         self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
         self._detoured = False
-        self._moves: list[tuple[float, float, float, int]] = []  # (x, y, yaw, action) of every decision
-
-    def _repeat_penalty(self, pose: np.ndarray) -> np.ndarray:
-        """Cost added to moves already made from about here (and to moves like them), once per earlier visit.
-
-        Back at a pose it left before, the robot is in a loop: with the look-ahead's ranking unchanged
-        it would shuttle between the same two poses until the run counts as stuck. Penalising the
-        moves that closed the loop makes it try the next-best safe plan instead.
-        """
-        penalty = np.zeros(len(self.actions))
-        for x, y, yaw, action in self._moves:
-            if (
-                math.hypot(pose[0] - x, pose[1] - y) > _REVISIT_M
-                or abs(math.remainder(pose[2] - yaw, math.tau)) > _REVISIT_YAW
-            ):
-                continue
-            similar = (self.actions.directions == self.actions.directions[action]) & (
-                np.abs(self.actions.turns_deg - self.actions.turns_deg[action]) <= _SIMILAR_TURN_DEG
-            )
-            penalty[similar] += _REPEAT_PENALTY_M
-        return penalty
 
     def action_q(self, observation: np.ndarray) -> np.ndarray:
         """Q(current state, a) for every env action ``a``.
@@ -265,6 +272,157 @@ class SlamSafePlanner(RegularPlanner):
             else:
                 reason = f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
         self._detoured = action != preferred
-        self._last = (np.asarray(pose, dtype=float).copy(), action)
-        self._moves.append((*self._last[0], action))
+        self._remember(pose, action)
         return Decision(action, preferred, preferred_safe, reason, float(q[action]), replanned)
+
+
+class SnapshotEnv(Protocol):
+    """What the oracle needs of the env: exact snapshots and the gymnasium step (``ActiveSlamEnv``)."""
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything a step changes."""
+        ...
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Return to a snapshot."""
+        ...
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """One motion."""
+        ...
+
+
+class OraclePlanner(RegularPlanner):
+    """The upper bound of Table 3: path following that sees the future.
+
+    It is not a robot's planner: it reads the true pose and, before every decision, simulates
+    candidate motions on snapshots of the env (world, tracker, actuation noise and all), then
+    undoes them. Candidates come in the order of the regular planner's path cost; a depth-first
+    search with backtracking takes the first whose continuation, also in path-cost order, keeps the
+    tracker OK with at least ``min_inliers`` pose inliers after each of ``depth`` steps (or reaches
+    the goal sooner). Where no such sequence exists within ``max_simulations`` simulated steps it
+    takes the candidate that stayed tracked longest. Like the SLAM-safe planner it penalises
+    repeating a move from a pose it already left, so it does not shuttle in front of a corner.
+
+    :param map_spec: the floor plan.
+    :param goal: goal position ``(x, y)``.
+    :param actions: direction and turn of each env action.
+    :param step_length: the env's step length, metres.
+    :param env: the unwrapped env the run steps (``snapshot``, ``restore``, ``step``); it is left as found.
+    :param depth: steps each candidate sequence looks ahead.
+    :param breadth: candidates tried at each search node, best path cost first.
+    :param min_inliers: pose inliers a simulated step must keep (the tracker is OK from 30).
+    :param max_simulations: simulated steps allowed per decision.
+    :param distinct_turn_deg: candidates in one direction differ in turn by at least this much, degrees.
+    :param goal_radius: a simulated step this close to the goal ends the search, metres.
+    :param waypoint_spacing: distance between waypoints on the path, metres.
+    :param heading_weight: see :class:`WaypointFollower`.
+    """
+
+    name = "oracle"
+
+    def __init__(
+        self,
+        map_spec: MapSpec,
+        goal: tuple[float, float],
+        actions: ActionTable,
+        step_length: float,
+        env: SnapshotEnv,
+        depth: int = 2,
+        breadth: int = 8,
+        min_inliers: int = 45,
+        max_simulations: int = 48,
+        distinct_turn_deg: float = 6.0,
+        goal_radius: float = 0.5,
+        waypoint_spacing: float = 0.5,
+        heading_weight: float = 0.5,
+    ) -> None:
+        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
+        for label, value in (("depth", depth), ("breadth", breadth), ("max_simulations", max_simulations)):
+            if int(value) != value or value < 1:
+                raise ValueError(f"{label} must be a positive integer, got {value!r}")
+        self.env = env
+        self.depth = int(depth)
+        self.breadth = int(breadth)
+        self.min_inliers = int(min_inliers)
+        self.max_simulations = int(max_simulations)
+        self.distinct_turn_deg = float(distinct_turn_deg)
+        self.goal_radius = float(goal_radius)
+        self.n_simulations = 0  # simulated steps over the whole run
+        self._budget = 0
+
+    def _candidates(self, pose: np.ndarray, penalise_repeats: bool) -> list[int]:
+        assert self.follower is not None
+        costs = self.follower.costs(pose)
+        if penalise_repeats:
+            costs = costs + self._repeat_penalty(pose)
+        chosen: list[int] = []
+        for action in np.argsort(costs, kind="stable"):
+            # A wall-bound motion only stops the robot short: never worth a simulation.
+            if costs[action] >= COLLISION_PENALTY or len(chosen) == self.breadth:
+                break
+            # Near-duplicates of a candidate would fail with it: spread the tries over distinct motions.
+            if not any(
+                self.actions.directions[c] == self.actions.directions[action]
+                and abs(self.actions.turns_deg[c] - self.actions.turns_deg[action]) < self.distinct_turn_deg
+                for c in chosen
+            ):
+                chosen.append(int(action))
+        return chosen
+
+    def _best_first(self, pose: np.ndarray, depth: int, penalise_repeats: bool) -> tuple[int | None, int]:
+        """The first candidate from the env's current state whose best continuation keeps the tracker OK
+        for ``depth`` steps, else the one that kept it longest, and how many steps that was.
+
+        Every simulated step is undone: the env and the follower's progress are left as found.
+        """
+        assert self.follower is not None
+        node, progress = self.env.snapshot(), self.follower.progress
+        chosen, chosen_steps = None, 0
+        for action in self._candidates(pose, penalise_repeats):
+            if self._budget <= 0:
+                break
+            self._budget -= 1
+            self.n_simulations += 1
+            _, _, terminated, _, info = self.env.step(action)
+            steps = 0
+            if not terminated and info["tracker_state"] == "OK" and info["n_inliers"] >= self.min_inliers:
+                reached = math.dist(info["pose_gt"][:2], self.goal) <= self.goal_radius
+                steps = depth if reached or depth == 1 else 1 + self._best_first(info["pose_gt"], depth - 1, False)[1]
+            self.env.restore(node)
+            self.follower.progress = progress
+            if chosen is None or steps > chosen_steps:
+                chosen, chosen_steps = action, steps
+            if steps == depth:
+                break
+        return chosen, chosen_steps
+
+    def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
+        """The first path-aligned action whose simulated future keeps the tracker OK.
+
+        :param observation: the env's current observation (its ``bumped`` flag is used).
+        :param pose: the **true** ``(x, y, yaw_rad)``: the oracle is refereed on ground truth.
+        """
+        self.observe(observation, pose)
+        if self.follower is None:
+            self.plan(pose)
+        assert self.follower is not None
+        pose = np.asarray(pose, dtype=float)
+        preferred = self.follower.best(pose)
+        recorder = getattr(self.env, "recorder", None)
+        self.env.recorder = None  # simulated steps are not part of the run's recording
+        self._budget = self.max_simulations
+        try:
+            chosen, chosen_steps = self._best_first(pose, self.depth, penalise_repeats=True)
+        finally:
+            self.env.recorder = recorder
+        action = preferred if chosen is None else chosen
+        if chosen_steps == self.depth:
+            reason = "follow path" if action == preferred else "the path-following motion loses the tracker ahead"
+        else:
+            reason = f"no simulated sequence keeps the tracker OK for {self.depth} steps; best kept it {chosen_steps}"
+        d, turn = self.actions.directions[action], self.actions.turns_deg[action]
+        if action != preferred:
+            reason += f"; took {'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
+        self._remember(pose, action)
+        return Decision(action, preferred, action == preferred, reason)

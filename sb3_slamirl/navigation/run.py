@@ -1,9 +1,11 @@
-"""``slamirl navigate``: one goal-navigation run with the regular or a SLAM-safe planner.
+"""``slamirl navigate``: one goal-navigation run with the regular, a SLAM-safe or the oracle planner.
 
-The robot starts at the map's named start, plans a global path on the floor plan and follows it
-on its own pose estimate (odometry by default, the tracker's estimate when asked). The
-``rl`` and ``irl`` planners gate every action by the expert's or the IRL agent's Q. Ground truth
-only referees the run:
+The robot starts near the map's named start (moved by up to :data:`START_JITTER` by the run's
+seed, so that runs differ), plans a global path on the floor plan and follows it on its own pose
+estimate (odometry by default, the tracker's estimate when asked). The ``rl`` and ``irl`` planners
+gate every action by the expert's or the IRL agent's Q. The ``oracle`` planner is Table 3's upper
+bound, not a robot's planner: it drives on the true pose and simulates its candidate motions on
+env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground truth referees the run:
 
 - ``goal reached``: the true position came within ``goal_radius`` of the goal (success);
 - ``SLAM lost``: the tracker reported LOST first;
@@ -28,10 +30,15 @@ import numpy as np
 
 import sb3_slamirl
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
-from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
 from sb3_slamirl.navigation.threshold import ThresholdChoice, choose_threshold
 
-PLANNERS = ("regular", "rl", "irl")
+PLANNERS = ("regular", "rl", "irl", "oracle")
+LEARNT_PLANNERS = ("rl", "irl")
+"""Planners gated by a learnt model's Q."""
+START_JITTER = (0.3, 10.0)
+"""(metres, degrees): run ``k`` starts from the named start moved by up to this much in x, y and heading,
+drawn from its seed."""
 POSE_SOURCES = ("odometry", "tracker")
 DEFAULT_EXPERT_MODEL = Path("logs/expert/expert.zip")
 """Where ``slamirl expert`` writes the expert, the ``rl`` planner's model."""
@@ -48,8 +55,8 @@ class NavigationResult:
     """The outcome of one navigation run.
 
     :param map_name: the map.
-    :param planner: ``regular``, ``rl`` or ``irl``.
-    :param seed: the env's reset seed.
+    :param planner: ``regular``, ``rl``, ``irl`` or ``oracle``.
+    :param seed: the env's reset seed (start jitter and actuation noise).
     :param success: whether the robot truly reached the goal before SLAM was lost.
     :param reason: why the run ended (see the module docstring).
     :param steps: MDP steps taken.
@@ -63,6 +70,9 @@ class NavigationResult:
     :param wall_time_s: wall-clock seconds of the run, reset included.
     :param trajectory_gt: true ``(x, y)`` after reset and after every step (for measuring and plots).
     :param trajectory_belief: the planner's ``(x, y)`` estimate at the same times.
+    :param start_pose: the true ``(x, y, yaw_rad)`` the run started from (the jittered start).
+    :param n_simulations: steps the oracle simulated (0 for the other planners).
+    :param decision_time_s: wall-clock seconds spent choosing actions (the planner's own cost).
     """
 
     map_name: str
@@ -81,6 +91,9 @@ class NavigationResult:
     wall_time_s: float
     trajectory_gt: list[tuple[float, float]] = field(default_factory=list)
     trajectory_belief: list[tuple[float, float]] = field(default_factory=list)
+    start_pose: tuple[float, float, float] | None = None
+    n_simulations: int = 0
+    decision_time_s: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-ready dict."""
@@ -184,12 +197,14 @@ def navigate(
     actuation_noise: float = 0.05,
     record: str | Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    start_jitter: tuple[float, float] = START_JITTER,
 ) -> NavigationResult:
     """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
 
-    :param map_name: ``map1`` to ``map4`` (or another map the env knows).
-    :param planner: ``regular``, ``rl`` or ``irl``.
-    :param seed: the env's reset seed (actuation noise).
+    :param map_name: ``map1`` to ``map4``, another map the env knows, a ``MapSpec`` or the path of a
+        ``.json`` / ``.py`` map file (:func:`sb3_slamirl.envs.maps.load_map_spec`).
+    :param planner: ``regular``, ``rl``, ``irl`` or ``oracle``.
+    :param seed: the env's reset seed (start jitter and actuation noise).
     :param model: the SLAM-safe planner's model or a path to it; None loads :func:`default_model_path`.
     :param threshold: the Q threshold; None chooses it on the training transitions.
     :param data_dir: ``slamirl collect``'s folder: the transitions the threshold is chosen on and the
@@ -204,19 +219,19 @@ def navigate(
     :param record: write a rerun recording here (and a top-down PNG beside it).
     :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``); they
         override the collection's settings.
+    :param start_jitter: ``(metres, degrees)`` of the start's seeded jitter; ``(0, 0)`` starts exactly at ``start``.
     :raises ValueError: an unknown planner, pose source, map, start or goal.
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
     """
-    from sb3_slamirl.envs.maps import MAP_NAMES, make_map
+    from sb3_slamirl.envs.maps import load_map_spec
 
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; valid choices: {list(PLANNERS)}")
     if pose_source not in POSE_SOURCES:
         raise ValueError(f"unknown pose source {pose_source!r}; valid choices: {list(POSE_SOURCES)}")
-    if map_name not in MAP_NAMES:
-        raise ValueError(f"unknown map {map_name!r}; valid choices: {list(MAP_NAMES)}")
-    spec = make_map(map_name)
+    spec = load_map_spec(map_name)
+    map_name = spec.name
     if goal not in spec.goals:
         raise ValueError(f"unknown goal {goal!r} on {map_name}; valid choices: {list(spec.goals)}")
     if start not in spec.starts:
@@ -224,7 +239,7 @@ def navigate(
     goal_xy = spec.goals[goal]
     start_pose = np.array(spec.starts[start], dtype=float)
 
-    if planner != "regular" and (model is None or isinstance(model, (str, Path))):
+    if planner in LEARNT_PLANNERS and (model is None or isinstance(model, (str, Path))):
         model = load_model(planner, model)  # before the env: a missing model fails fast
 
     t0 = time.perf_counter()
@@ -233,8 +248,13 @@ def navigate(
         from sb3_slamirl.recording import Recorder
 
         recorder = Recorder(record, recording_name=f"navigate {map_name} {planner} seed {seed}")
-    kwargs = {**collection_env_settings(data_dir), "actuation_noise": actuation_noise, **(env_kwargs or {})}
-    env = gym.make(sb3_slamirl.ENV_ID, map_name=map_name, start=start, recorder=recorder, **kwargs)
+    kwargs = {
+        **collection_env_settings(data_dir),
+        "actuation_noise": actuation_noise,
+        "start_jitter": start_jitter,
+        **(env_kwargs or {}),
+    }
+    env = gym.make(sb3_slamirl.ENV_ID, map_spec=spec, start=start, recorder=recorder, **kwargs)
     try:
         unwrapped = env.unwrapped
         actions = ActionTable.from_env(unwrapped)
@@ -242,6 +262,8 @@ def navigate(
         choice: float | None = None
         if planner == "regular":
             nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length)
+        elif planner == "oracle":
+            nav = OraclePlanner(spec, goal_xy, actions, step_length, unwrapped, goal_radius=goal_radius)
         else:
             discretizer = unwrapped.tabular_discretizer
             choice = threshold if threshold is not None else load_threshold(model, discretizer, data_dir).threshold
@@ -260,15 +282,23 @@ def navigate(
             if "could not initialise" not in str(err):
                 raise
             obs, info, reason = None, {"pose_gt": start_pose}, "SLAM never initialised"
+        if obs is not None and not np.allclose(info["start_pose"], start_pose):
+            # A jittered start: the robot knows where it starts, so it plans from there.
+            start_pose = np.asarray(info["start_pose"], dtype=float)
+            path = nav.plan(start_pose)
         if recorder is not None:
             recorder.log_path(path.points)
         tracker_pose = TrackerPose()
         belief = start_pose if obs is None else odometry_pose(obs, start_pose)
+        if planner == "oracle":
+            belief = np.asarray(info["pose_gt"], dtype=float)
         truth = np.asarray(info["pose_gt"], dtype=float)
         traj_gt, traj_belief = [tuple(truth[:2])], [tuple(belief[:2])]
-        n_replans_logged = 0
+        n_replans_logged, decision_time = 0, 0.0
         while obs is not None and steps < max_steps:
+            tic = time.perf_counter()
             decision = nav.act(obs, belief)
+            decision_time += time.perf_counter() - tic
             if recorder is not None:
                 if nav.n_replans > n_replans_logged:
                     recorder.log_path(nav.path.points)
@@ -281,6 +311,8 @@ def navigate(
             if pose_source == "tracker":
                 belief = tracker_pose.update(info["T_wc_est"], belief)
             truth = np.asarray(info["pose_gt"], dtype=float)
+            if planner == "oracle":
+                belief = truth
             traj_gt.append(tuple(truth[:2]))
             traj_belief.append(tuple(belief[:2]))
             if terminated:
@@ -322,6 +354,9 @@ def navigate(
         wall_time_s=time.perf_counter() - t0,
         trajectory_gt=[(float(x), float(y)) for x, y in traj_gt],
         trajectory_belief=[(float(x), float(y)) for x, y in traj_belief],
+        start_pose=(float(start_pose[0]), float(start_pose[1]), float(start_pose[2])),
+        n_simulations=int(getattr(nav, "n_simulations", 0)),
+        decision_time_s=decision_time,
     )
 
 
@@ -330,9 +365,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     :param parser: the subcommand's parser.
     """
-    parser.add_argument("--map", default="map1", help="map1 to map4")
+    parser.add_argument("--map", default="map1", help="map1 to map4, another built-in map, or a .json/.py map file")
     parser.add_argument("--planner", default="regular", help=f"one of {', '.join(PLANNERS)}")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed of the env (actuation noise)")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed of the env (start jitter, actuation noise)")
     parser.add_argument("--runs", type=int, default=1, help="runs with seeds --seed, --seed + 1, ...; prints runs/min")
     parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
     parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --data")
@@ -342,6 +377,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default="odometry", choices=POSE_SOURCES, help="what the robot drives on")
     parser.add_argument("--actuation-noise", type=float, default=0.05, help="the env's actuation noise σ")
+    parser.add_argument(
+        "--start-jitter",
+        type=float,
+        nargs=2,
+        default=START_JITTER,
+        metavar=("METRES", "DEGREES"),
+        help="the start moves by up to this much, drawn from the seed (0 0: exactly at the named start)",
+    )
     parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
     parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
     parser.add_argument(
@@ -366,7 +409,7 @@ def run(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         model, threshold = args.model, args.threshold
-        if args.planner in ("rl", "irl"):
+        if args.planner in LEARNT_PLANNERS:
             # Once for all runs: loading the model and choosing the threshold cost more than a decision.
             from sb3_slamirl.envs.tabular import TableOneDiscretizer
 
@@ -396,6 +439,7 @@ def run(args: argparse.Namespace) -> int:
                 actuation_noise=args.actuation_noise,
                 record=record,
                 env_kwargs=env_kwargs,
+                start_jitter=tuple(args.start_jitter),
             )
             results.append(result)
             shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"

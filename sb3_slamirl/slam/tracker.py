@@ -8,7 +8,9 @@ epipolar lines. Tracking fails for physical reasons only (see :class:`TrackerCon
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -185,6 +187,26 @@ class MonocularTracker:
         self._kf_inliers = 0
         self._last_ids = np.zeros(0, dtype=np.int64)
         self._trajectory: list[tuple[int, np.ndarray]] = []
+
+    def snapshot(self) -> dict[str, Any]:
+        """Everything :meth:`track` changes (map, keyframes, motion model, counters), as an independent copy.
+
+        Tracking is deterministic (RANSAC is seeded), so restoring a snapshot and feeding the same
+        frames reproduces the same results: what a look-ahead planner needs to try a motion and undo it.
+        """
+        # The ORB detector is configuration, not state (and OpenCV objects cannot be deep-copied).
+        return copy.deepcopy({k: v for k, v in vars(self).items() if k != "_orb"})
+
+    def restore(self, snapshot: dict[str, Any]) -> None:
+        """Put the tracker back into the state of :meth:`snapshot` (which stays reusable).
+
+        :param snapshot: a value returned by :meth:`snapshot` of this tracker.
+        :raises ValueError: when ``snapshot`` is not one.
+        """
+        expected = set(vars(self)) - {"_orb"}
+        if not isinstance(snapshot, dict) or set(snapshot) != expected:
+            raise ValueError("not a MonocularTracker snapshot: expected the dict returned by snapshot()")
+        vars(self).update(copy.deepcopy(snapshot))
 
     @property
     def map_points(self) -> np.ndarray:

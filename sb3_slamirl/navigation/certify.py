@@ -1,0 +1,200 @@
+"""``slamirl certify``: whether maps pose the paper's problem, measured with the oracle and the regular planner.
+
+A map certifies well when careful motion gets through and careless motion does not: the
+:class:`~sb3_slamirl.navigation.planners.OraclePlanner` (true pose, simulated look-ahead) reaches the
+goal in nearly every run, while the regular path follower's success grades the map's difficulty.
+Each run starts from the map's start jittered by its seed (:data:`~sb3_slamirl.navigation.run.START_JITTER`)
+and drives with actuation noise, so N runs are N situations.
+
+Every run's result is written to ``OUT/runs/`` as it finishes, so an interrupted certification
+resumes where it stopped; the table goes to ``OUT/certification.md`` and ``OUT/certification.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.stats import binomtest
+
+from sb3_slamirl.io import atomic_path, read_json, readable, write_json
+
+CERTIFY_PLANNERS = ("oracle", "regular")
+"""Planners whose runs certify a map: the upper bound and the path follower the SLAM-safe planners build on."""
+DEFAULT_MAPS = ("map1", "map2", "map3", "map4")
+DEFAULT_OUT = Path("logs/certify")
+
+
+def wilson_interval(successes: int, runs: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a success rate, as fractions.
+
+    :param successes: successful runs.
+    :param runs: all runs (at least 1).
+    :param confidence: interval level.
+    """
+    if runs < 1 or not 0 <= successes <= runs:
+        raise ValueError(f"need 0 <= successes <= runs and runs >= 1, got successes={successes}, runs={runs}")
+    ci = binomtest(successes, runs).proportion_ci(confidence_level=confidence, method="wilson")
+    return float(ci.low), float(ci.high)
+
+
+def success_table(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Success counts, rates, Wilson 95 % intervals and end reasons per (map, planner).
+
+    :param results: navigation results (``NavigationResult.to_dict()``).
+    """
+    groups: dict[tuple[str, str], list[dict[str, Any]]] = defaultdict(list)
+    for r in results:
+        groups[(r["map_name"], r["planner"])].append(r)
+    rows = []
+    for (map_name, planner), runs in sorted(groups.items()):
+        k = sum(bool(r["success"]) for r in runs)
+        reasons: dict[str, int] = defaultdict(int)
+        for r in runs:
+            reasons[r["reason"]] += 1
+        rows.append(
+            {
+                "map": map_name,
+                "planner": planner,
+                "runs": len(runs),
+                "success": k,
+                "failures": len(runs) - k,
+                "rate": k / len(runs),
+                "wilson95": wilson_interval(k, len(runs)),
+                "mean_steps": float(np.mean([r["steps"] for r in runs])),
+                "reasons": dict(reasons),
+            }
+        )
+    return rows
+
+
+def certification_markdown(rows: list[dict[str, Any]]) -> str:
+    """The certification table as Markdown."""
+    lines = [
+        "| map | planner | runs | success | success % | Wilson 95 % CI | mean steps | ended by |",
+        "| --- | --- | ---: | ---: | ---: | --- | ---: | --- |",
+    ]
+    for r in rows:
+        reasons = ", ".join(f"{why}: {n}" for why, n in sorted(r["reasons"].items()))
+        lines.append(
+            f"| {r['map']} | {r['planner']} | {r['runs']} | {r['success']} | {100 * r['rate']:.0f} "
+            f"| [{100 * r['wilson95'][0]:.0f}, {100 * r['wilson95'][1]:.0f}] | {r['mean_steps']:.1f} | {reasons} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def certification_run(
+    map_source: str, planner: str, seed: int, out: str, env_kwargs: dict[str, Any], actuation_noise: float
+) -> dict[str, Any]:
+    """One refereed navigation run, its result written to ``out`` at once (a pool job)."""
+    from sb3_slamirl.navigation.run import navigate
+
+    result = navigate(map_source, planner, seed=seed, env_kwargs=env_kwargs, actuation_noise=actuation_noise).to_dict()
+    write_json(Path(out), result)
+    return result
+
+
+def certify(
+    maps: list[str],
+    runs: int = 10,
+    planners: tuple[str, ...] = CERTIFY_PLANNERS,
+    out: str | Path = DEFAULT_OUT,
+    seed: int = 0,
+    workers: int = 2,
+    env_kwargs: dict[str, Any] | None = None,
+    actuation_noise: float = 0.05,
+) -> list[dict[str, Any]]:
+    """Run ``runs`` seeded navigation runs per map and planner; reuse the runs ``out`` already holds.
+
+    :param maps: built-in map names or ``.json`` / ``.py`` map files.
+    :param runs: runs per map and planner (seeds ``seed`` to ``seed + runs - 1``).
+    :param planners: planners to run, of :data:`~sb3_slamirl.navigation.run.PLANNERS` that need no model.
+    :param out: output folder.
+    :param seed: first seed.
+    :param workers: processes running the runs.
+    :param env_kwargs: further ``ActiveSlamEnv`` settings (e.g. ``width``, ``height``).
+    :param actuation_noise: the env's actuation noise σ.
+    :return: the rows of :func:`success_table`.
+    :raises ValueError: an unknown map or planner, a bad count, before any run starts.
+    """
+    from tqdm import tqdm
+
+    from sb3_slamirl.envs.maps import load_map_spec
+    from sb3_slamirl.episodes import EpisodePool
+
+    if int(runs) != runs or runs < 1:
+        raise ValueError(f"runs must be a positive integer, got {runs!r}")
+    if int(workers) != workers or workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    unknown = [p for p in planners if p not in CERTIFY_PLANNERS]
+    if unknown:
+        raise ValueError(f"unknown certification planners {unknown}; valid choices: {list(CERTIFY_PLANNERS)}")
+    if not maps:
+        raise ValueError("no maps to certify")
+    names = [load_map_spec(m).name for m in maps]  # every map is checked before any run starts
+    out = Path(out)
+    jobs, paths = [], []
+    for source, name in zip(maps, names):
+        for planner in planners:
+            for s in range(seed, seed + runs):
+                path = out / "runs" / f"{name}_{planner}_seed{s}.json"
+                paths.append(path)
+                if not readable(path):
+                    jobs.append((str(source), planner, s, str(path), dict(env_kwargs or {}), float(actuation_noise)))
+    bar = tqdm(total=len(paths), initial=len(paths) - len(jobs), desc="certify", unit="run")
+    with EpisodePool(workers) as pool:
+        pool.map(certification_run, jobs, on_result=lambda i, result: bar.update())
+    bar.close()
+    rows = success_table([read_json(p, "navigation result") for p in paths])
+    write_json(out / "certification.json", rows)
+    with atomic_path(out / "certification.md") as tmp:
+        tmp.write_text(certification_markdown(rows))
+    return rows
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``slamirl certify``.
+
+    :param parser: the subcommand's parser.
+    """
+    parser.add_argument("--maps", nargs="+", default=list(DEFAULT_MAPS), help="map names or .json/.py map files")
+    parser.add_argument("--planners", nargs="+", default=list(CERTIFY_PLANNERS), help="oracle and/or regular")
+    parser.add_argument("--runs", type=int, default=10, help="runs per map and planner")
+    parser.add_argument("--seed", type=int, default=0, help="first run's seed (start jitter, actuation noise)")
+    parser.add_argument("--workers", type=int, default=2, help="processes running the runs")
+    parser.add_argument("--actuation-noise", type=float, default=0.05, help="the env's actuation noise σ")
+    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
+    parser.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (runs are reused from it)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl certify``; exit status 0 when the runs completed, 2 on bad input.
+
+    :param args: parsed arguments.
+    """
+    import sys
+
+    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
+    start = time.perf_counter()
+    try:
+        rows = certify(
+            args.maps,
+            runs=args.runs,
+            planners=tuple(args.planners),
+            out=args.out,
+            seed=args.seed,
+            workers=args.workers,
+            env_kwargs=env_kwargs,
+            actuation_noise=args.actuation_noise,
+        )
+    except (ValueError, FileNotFoundError) as err:
+        print(f"slamirl certify: error: {err}", file=sys.stderr)
+        return 2
+    print(certification_markdown(rows))
+    print(f"written to {Path(args.out) / 'certification.md'} in {time.perf_counter() - start:.0f} s")
+    return 0
