@@ -137,6 +137,13 @@ class WaypointFollower:
         self._cautious = inflate(map_spec, clearance) if clearance > 0 else None
         self.bumps = [] if bumps is None else bumps
         self.progress = 0.0  # arc length reached so far; the projection only searches near it
+        # Every arc, sampled every half cell, in the frame of its start pose: a look-ahead then costs
+        # one rotation per start pose instead of trigonometry per (pose, action, sample).
+        n = max(2, math.ceil(2 * step_length / map_spec.resolution))
+        fractions = np.linspace(1.0 / n, 1.0, n)
+        local = predict_poses(np.zeros(3), actions, step_length, fractions[:, None])  # (n, actions, 3)
+        self._arc_offsets = np.ascontiguousarray(local[..., :2].transpose(1, 0, 2))  # (actions, n, 2)
+        self._end_offsets = local[-1]  # (actions, 3)
 
     def _project(self, xy: np.ndarray) -> float:
         # A window around the progress so far keeps a path that passes near itself from skipping ahead.
@@ -157,24 +164,67 @@ class WaypointFollower:
         """
         return self.path.point_at(self._project(pose[:2]) + steps * self.lookahead)
 
+    def _ends(self, start: np.ndarray, actions: np.ndarray | slice = slice(None)) -> np.ndarray:
+        """Poses after ``actions`` (indices, ``(..., k)``, or all) from each of ``start`` ``(..., 3)``."""
+        local = self._end_offsets[actions]
+        c, s = np.cos(start[..., 2])[..., None], np.sin(start[..., 2])[..., None]
+        x = start[..., 0:1] + c * local[..., 0] - s * local[..., 1]
+        y = start[..., 1:2] + s * local[..., 0] + c * local[..., 1]
+        yaw = np.remainder(start[..., 2:3] + local[..., 2] + np.pi, 2 * np.pi) - np.pi
+        return np.stack(np.broadcast_arrays(x, y, yaw), axis=-1)
+
+    def _cheap_cost(self, ends: np.ndarray, point: np.ndarray, tangent: np.ndarray) -> np.ndarray:
+        """Distance of each end pose to ``point`` plus its heading misalignment with ``tangent``."""
+        misalignment = (1.0 - (np.cos(ends[..., 2]) * tangent[0] + np.sin(ends[..., 2]) * tangent[1])) / 2.0
+        return np.hypot(ends[..., 0] - point[0], ends[..., 1] - point[1]) + self.heading_weight * misalignment
+
+    def _wall_penalty(
+        self, start: np.ndarray, ends: np.ndarray, actions: np.ndarray | slice = slice(None)
+    ) -> np.ndarray:
+        """:data:`COLLISION_PENALTY` for each arc that meets a wall (or repeats a bump), plus the clearance
+        penalty for one that grazes it; ``start`` ``(..., 3)``, ``ends`` and ``actions`` ``(..., k)``."""
+        offsets = self._arc_offsets[actions]  # (..., k, n, 2)
+        c, s = np.cos(start[..., 2])[..., None, None], np.sin(start[..., 2])[..., None, None]
+        x = start[..., 0, None, None] + c * offsets[..., 0] - s * offsets[..., 1]
+        y = start[..., 1, None, None] + s * offsets[..., 0] + c * offsets[..., 1]
+        points = np.stack(np.broadcast_arrays(x, y), axis=-1).reshape(-1, 2)
+        shape = np.broadcast_shapes(x.shape, y.shape)
+        blocked = ~points_free(self.map_spec, points).reshape(shape).all(axis=-1)
+        blocked |= self._bumped(start, ends)
+        penalty = COLLISION_PENALTY * blocked
+        if self._cautious is not None:
+            penalty = penalty + _CLEARANCE_PENALTY * ~points_free(self._cautious, points).reshape(shape).all(axis=-1)
+        return penalty
+
     def _step_cost(self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses after each action from ``start`` and their cost: distance to ``point``, heading
         misalignment with ``tangent``, and a penalty for an arc that meets a wall."""
-        nxt = predict_poses(start, self.actions, self.step_length)
-        cost = np.hypot(nxt[..., 0] - point[0], nxt[..., 1] - point[1])
-        misalignment = (1.0 - (np.cos(nxt[..., 2]) * tangent[0] + np.sin(nxt[..., 2]) * tangent[1])) / 2.0
-        cost = cost + self.heading_weight * misalignment
-        # Sample each arc every half cell: one step spans many cells, and a wall corner is thin.
-        blocked = np.zeros(nxt.shape[:-1], dtype=bool)
-        grazing = np.zeros(nxt.shape[:-1], dtype=bool)
-        n = max(2, math.ceil(2 * self.step_length / self.map_spec.resolution))
-        for w in np.linspace(1.0 / n, 1.0, n):
-            mid = (predict_poses(start, self.actions, self.step_length, w) if w < 1.0 else nxt)[..., :2].reshape(-1, 2)
-            blocked |= ~points_free(self.map_spec, mid).reshape(blocked.shape)
-            if self._cautious is not None:
-                grazing |= ~points_free(self._cautious, mid).reshape(grazing.shape)
-        blocked |= self._bumped(start, nxt)
-        return nxt, cost + COLLISION_PENALTY * blocked + _CLEARANCE_PENALTY * grazing
+        ends = self._ends(start)
+        return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends)
+
+    def _least_step_cost(
+        self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, allowed: np.ndarray, keep: int = 6
+    ) -> np.ndarray:
+        """``min`` over the allowed actions of :meth:`_step_cost` from each of ``starts`` (N, 3), exactly.
+
+        Wall checks dominate a look-ahead's cost, and penalties are never negative: the ``keep``
+        actions of lowest distance-and-heading cost are checked first, and a start whose best checked
+        total does not exceed the ``keep``-th lowest unchecked cost has its minimum already. Only
+        the other starts get every action checked.
+        """
+        candidates = np.flatnonzero(allowed)
+        ends = self._ends(starts, candidates)
+        cheap = self._cheap_cost(ends, point, tangent)
+        if len(candidates) <= keep:
+            return (cheap + self._wall_penalty(starts, ends, candidates)).min(axis=1)
+        order = np.argpartition(cheap, keep - 1, axis=1)[:, :keep]
+        rows = np.arange(len(starts))[:, None]
+        best = (cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], candidates[order])).min(axis=1)
+        unsure = best > cheap[rows, order].max(axis=1)
+        if unsure.any():
+            full = cheap[unsure] + self._wall_penalty(starts[unsure], ends[unsure], candidates)
+            best[unsure] = full.min(axis=1)
+        return best
 
     def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
         """Which motions from ``start`` to ``nxt`` repeat a remembered bump."""
@@ -228,10 +278,12 @@ class WaypointFollower:
 
     def _continuation_cost(self, poses: np.ndarray, targets: list, allowed: np.ndarray) -> np.ndarray:
         """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), taking ``allowed`` actions."""
-        nxt, cost = self._step_cost(poses, *targets[0])
-        nxt, cost = nxt[:, allowed], cost[:, allowed]
-        if len(targets) > 1:
-            cost = cost + self._continuation_cost(nxt.reshape(-1, 3), targets[1:], allowed).reshape(cost.shape)
+        if len(targets) == 1:
+            return self._least_step_cost(poses, *targets[0], allowed)
+        candidates = np.flatnonzero(allowed)
+        ends = self._ends(poses, candidates)
+        cost = self._cheap_cost(ends, *targets[0]) + self._wall_penalty(poses, ends, candidates)
+        cost = cost + self._continuation_cost(ends.reshape(-1, 3), targets[1:], allowed).reshape(cost.shape)
         return cost.min(axis=1)
 
     def ranked(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
