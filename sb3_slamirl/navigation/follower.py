@@ -18,7 +18,7 @@ from evo.core.geometry import umeyama_alignment
 
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
-from sb3_slamirl.navigation.path import GlobalPath, inflate, points_free
+from sb3_slamirl.navigation.path import GlobalPath, inflate
 
 COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
 _CLEARANCE_PENALTY = 5.0  # metres: ranks an action that grazes a wall after those that keep clear
@@ -127,6 +127,10 @@ class WaypointFollower:
         clearance: float = 0.2,
         bumps: list[tuple[float, float, float, float]] | None = None,
     ) -> None:
+        if not heading_weight >= 0:
+            raise ValueError(
+                f"heading_weight must be >= 0 (look-ahead pruning needs non-negative costs), got {heading_weight}"
+            )
         self.path = path
         self.actions = actions
         self.step_length = step_length
@@ -135,6 +139,14 @@ class WaypointFollower:
         self.heading_weight = heading_weight
         self.goal_radius = goal_radius
         self._cautious = inflate(map_spec, clearance) if clearance > 0 else None
+        # One lookup per arc sample gives both penalties: the clearance band contains every wall cell,
+        # and off the floor is a wall. A border of wall cells takes every clipped index off the floor.
+        assert map_spec.occupancy is not None
+        wall = COLLISION_PENALTY + (_CLEARANCE_PENALTY if self._cautious is not None else 0.0)
+        grazing = map_spec.occupancy if self._cautious is None else self._cautious.occupancy
+        self._penalty_grid = np.pad(
+            np.where(map_spec.occupancy, wall, np.where(grazing, _CLEARANCE_PENALTY, 0.0)), 1, constant_values=wall
+        )
         self.bumps = [] if bumps is None else bumps
         self.progress = 0.0  # arc length reached so far; the projection only searches near it
         # Every arc, sampled every half cell, in the frame of its start pose: a look-ahead then costs
@@ -187,14 +199,12 @@ class WaypointFollower:
         c, s = np.cos(start[..., 2])[..., None, None], np.sin(start[..., 2])[..., None, None]
         x = start[..., 0, None, None] + c * offsets[..., 0] - s * offsets[..., 1]
         y = start[..., 1, None, None] + s * offsets[..., 0] + c * offsets[..., 1]
-        points = np.stack(np.broadcast_arrays(x, y), axis=-1).reshape(-1, 2)
-        shape = np.broadcast_shapes(x.shape, y.shape)
-        blocked = ~points_free(self.map_spec, points).reshape(shape).all(axis=-1)
-        blocked |= self._bumped(start, ends)
-        penalty = COLLISION_PENALTY * blocked
-        if self._cautious is not None:
-            penalty = penalty + _CLEARANCE_PENALTY * ~points_free(self._cautious, points).reshape(shape).all(axis=-1)
-        return penalty
+        xmin, _, ymin, _ = self.map_spec.bounds
+        rows, cols = self._penalty_grid.shape
+        row = np.clip(np.floor((y - ymin) / self.map_spec.resolution).astype(np.int64) + 1, 0, rows - 1)
+        col = np.clip(np.floor((x - xmin) / self.map_spec.resolution).astype(np.int64) + 1, 0, cols - 1)
+        penalty = self._penalty_grid[row, col].max(axis=-1)
+        return penalty + COLLISION_PENALTY * (self._bumped(start, ends) & (penalty < COLLISION_PENALTY))
 
     def _step_cost(self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Poses after each action from ``start`` and their cost: distance to ``point``, heading
@@ -220,10 +230,10 @@ class WaypointFollower:
         order = np.argpartition(cheap, keep - 1, axis=1)[:, :keep]
         rows = np.arange(len(starts))[:, None]
         best = (cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], candidates[order])).min(axis=1)
-        unsure = best > cheap[rows, order].max(axis=1)
-        if unsure.any():
-            full = cheap[unsure] + self._wall_penalty(starts[unsure], ends[unsure], candidates)
-            best[unsure] = full.min(axis=1)
+        unsure = np.flatnonzero(best > cheap[rows, order].max(axis=1))
+        if len(unsure):
+            # Near walls the cheapest few may all be blocked: check three times as many, exactly the same way.
+            best[unsure] = self._least_step_cost(starts[unsure], point, tangent, allowed, 3 * keep)
         return best
 
     def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
@@ -276,15 +286,30 @@ class WaypointFollower:
         cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
         return cost
 
-    def _continuation_cost(self, poses: np.ndarray, targets: list, allowed: np.ndarray) -> np.ndarray:
-        """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), taking ``allowed`` actions."""
+    def _continuation_cost(self, poses: np.ndarray, targets: list, allowed: np.ndarray, keep: int = 6) -> np.ndarray:
+        """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), taking ``allowed`` actions.
+
+        Exact branch and bound, as every cost is non-negative: each start's ``keep`` cheapest first
+        steps are continued first, and another first step only where it alone costs less than the
+        best sequence found.
+        """
         if len(targets) == 1:
             return self._least_step_cost(poses, *targets[0], allowed)
         candidates = np.flatnonzero(allowed)
         ends = self._ends(poses, candidates)
         cost = self._cheap_cost(ends, *targets[0]) + self._wall_penalty(poses, ends, candidates)
-        cost = cost + self._continuation_cost(ends.reshape(-1, 3), targets[1:], allowed).reshape(cost.shape)
-        return cost.min(axis=1)
+        order = np.argsort(cost, axis=1, kind="stable")
+        rows = np.arange(len(poses))[:, None]
+        first = order[:, :keep]
+        later = self._continuation_cost(ends[rows, first].reshape(-1, 3), targets[1:], allowed, keep)
+        best = (cost[rows, first] + later.reshape(first.shape)).min(axis=1)
+        rest = order[:, keep:]
+        r, c = np.nonzero(cost[rows, rest] < best[:, None])
+        if len(r):
+            chosen = rest[r, c]
+            tail = cost[r, chosen] + self._continuation_cost(ends[r, chosen], targets[1:], allowed, keep)
+            np.minimum.at(best, r, tail)
+        return best
 
     def ranked(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
         """Action indices from best to worst aligned with the path.
