@@ -472,3 +472,23 @@ def _arc_pose(pose: np.ndarray, direction: int, length: float, turn: float, frac
         r = s / dyaw
         dx, dy = r * (math.sin(yaw + dyaw) - math.sin(yaw)), r * (math.cos(yaw) - math.cos(yaw + dyaw))
     return np.array([x + dx, y + dy, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw))])
+
+
+ENV_SETTINGS: tuple[str, ...] = ("width", "height", "max_steps", "frames_per_step", "actuation_noise")
+"""The settings a collection records (``slamirl collect``'s ``config.json``) and every later stage reuses."""
+
+
+def make_env(map_name: str | MapSpec | Path, settings: dict[str, Any] | None = None, **overrides: Any) -> ActiveSlamEnv:
+    """The one way the stages build an ``ActiveSlamEnv``: a map, a collection's settings, and overrides.
+
+    :param map_name: a built-in map name, a ``MapSpec``, or a ``.json`` / ``.py`` map file.
+    :param settings: e.g. a collection's ``config.json``; only its :data:`ENV_SETTINGS` are used, the
+        env's defaults stand in where it is silent (None: all defaults).
+    :param overrides: further ``ActiveSlamEnv`` keyword arguments (e.g. ``recorder``, ``start_jitter``);
+        they win over ``settings``.
+    """
+    kwargs: dict[str, Any] = {key: settings[key] for key in ENV_SETTINGS if settings and key in settings}
+    kwargs = {"render_mode": None, **kwargs, **overrides}  # the stages never render() the last frame
+    if isinstance(map_name, str) and map_name in MAP_NAMES:
+        return ActiveSlamEnv(map_name=map_name, **kwargs)
+    return ActiveSlamEnv(map_spec=map_name, **kwargs)

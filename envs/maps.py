@@ -30,6 +30,9 @@ from sb3_slamirl.envs.map_spec import FloorPatch, MapSpec, Wall
 MAP_NAMES: tuple[str, ...] = ("map1", "map2", "map3", "map4", "random", "textureless")
 """Every name :func:`make_map` accepts."""
 
+PAPER_MAPS: tuple[str, ...] = MAP_NAMES[:4]
+"""The four hand-made, certified maps of the paper's experiments: ``map1`` to ``map4``."""
+
 _TEXTURED = tuple(f"poster{i}" for i in range(12)) + tuple(f"brick{i}" for i in range(4))
 _PLAIN_WALLS = ("plain_white", "plain_grey", "plain_beige")
 _RANDOM_DENSITIES = (1.0, 0.5)

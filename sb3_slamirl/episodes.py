@@ -1,33 +1,35 @@
 """Episodes in parallel: a process pool whose workers keep their envs and models between jobs.
 
-Every stage after the collection (μ_E, each IRL iteration's μ, Fig. 3, Table 3) runs many single
+Every stage (the collection, μ_E, each IRL iteration's μ, Fig. 3, Table 3) runs many single
 episodes with the tracker in the loop, each seeded on its own, so they are independent and their
 results do not depend on which process ran them or in what order. Building a pybullet world takes
-about a second and a model must be loaded once, so each worker keeps one env per (settings, map)
-and the last models it was sent.
+about a second and a model must be loaded once, so a job fetches its env with :func:`cached_env`
+(one per env factory, settings and map, per process) and its model with :func:`cached_model`.
+The pool knows no stage: the caller passes the job function and the env factory.
 
-    with EpisodePool(workers=2) as pool:
-        parts = pool.expectations(model, config, [("map1", 0), ("map2", 1)], gamma=0.9)
+    with EpisodePool(workers=2, env_factory=make_env) as pool:
+        parts = sb3_slamirl.irl.pool_expectations(pool, model, config, [("map1", 0), ("map2", 1)], gamma=0.9)
 
-With ``workers=1`` every job runs in this process, on envs this pool keeps.
+With ``workers=1`` every job runs in this process, on envs this process keeps.
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
 import json
 import multiprocessing
 import os
 import pickle
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from concurrent import futures
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
-EnvFactory = Callable[[dict[str, Any], str], Any]
-"""Builds an env from settings and a map name."""
+EnvFactory = Callable[[str, dict[str, Any]], Any]
+"""Builds an env from a map name and settings, as :func:`sb3_slamirl.envs.make_env` does."""
 
 _ENVS: dict[tuple[Any, str, str], Any] = {}
 _MODELS: dict[str, Any] = {}
@@ -66,18 +68,17 @@ def cached_model(ref: tuple[str, Any, Any]) -> Any:
     return _MODELS[key]
 
 
-def cached_env(config: dict[str, Any], map_name: str, env_factory: EnvFactory | None = None) -> Any:
-    """``env_factory(config, map_name)``, built once per process.
+def cached_env(config: dict[str, Any], map_name: str, env_factory: EnvFactory) -> Any:
+    """``env_factory(map_name, config)``, built once per process.
 
     :param config: env settings, e.g. a collection's ``config.json``.
     :param map_name: the map.
-    :param env_factory: a module-level function; None is :func:`sb3_slamirl.expert.make_env` (ActiveSlam).
+    :param env_factory: a module-level function (workers import it by name), e.g.
+        :func:`sb3_slamirl.envs.make_env`.
     """
-    if env_factory is None:
-        from sb3_slamirl.expert import make_env as env_factory
     key = (env_factory, json.dumps(config, sort_keys=True, default=str), map_name)
     if key not in _ENVS:
-        _ENVS[key] = env_factory(config, map_name)
+        _ENVS[key] = env_factory(map_name, config)
     return _ENVS[key]
 
 
@@ -86,22 +87,6 @@ def close_envs() -> None:
     for env in _ENVS.values():
         env.close()
     _ENVS.clear()
-
-
-def episode_expectations(
-    ref: tuple[str, Any, Any],
-    config: dict[str, Any],
-    map_name: str,
-    seed: int,
-    gamma: float,
-    deterministic: bool,
-    env_factory: EnvFactory | None,
-) -> Any:
-    """μ of one episode of the referenced model on ``map_name``, reset with ``seed``."""
-    from sb3_slamirl.irl import feature_expectations
-
-    env = cached_env(config, map_name, env_factory)
-    return feature_expectations(env, cached_model(ref), 1, gamma, seed=seed, deterministic=deterministic)
 
 
 def _init_worker() -> None:
@@ -118,8 +103,8 @@ class EpisodePool:
     """Run independent jobs, e.g. single episodes, over ``workers`` processes.
 
     :param workers: processes; 1 runs every job in this process.
-    :param env_factory: builds the episodes' env from ``(config, map_name)``; a module-level function,
-        so that workers can import it. None builds ActiveSlam envs (:func:`sb3_slamirl.expert.make_env`).
+    :param env_factory: builds the jobs' envs from ``(map_name, config)`` (see :func:`cached_env`); a
+        module-level function, so that workers can import it. Jobs that build no env need none.
     """
 
     def __init__(self, workers: int = 1, env_factory: EnvFactory | None = None) -> None:
@@ -175,28 +160,55 @@ class EpisodePool:
             raise
         return results
 
-    def expectations(
-        self,
-        model: Any,
-        config: dict[str, Any],
-        episodes: Sequence[tuple[str, int]],
-        gamma: float,
-        deterministic: bool = False,
-        on_result: Callable[[int, Any], None] | None = None,
-    ) -> list[Any]:
-        """μ of each single episode ``(map, seed)`` of ``model``, one :class:`FeatureExpectations` each, in order.
+    @contextlib.contextmanager
+    def shared(self, model: Any) -> Iterator[tuple[str, Any, Any]]:
+        """A reference to ``model`` that jobs resolve with :func:`cached_model`, for as long as the block runs.
 
-        :param model: anything with SB3's ``predict``; an SB3 algorithm is sent to the workers as its zip.
-        :param config: env settings, e.g. the collection's ``config.json``.
-        :param episodes: ``(map name, reset seed)`` of each episode.
-        :param gamma: discount factor of μ.
-        :param deterministic: greedy actions instead of the model's own exploration.
-        :param on_result: called with ``(index, FeatureExpectations)`` as each episode finishes.
+        Workers get the :func:`portable` form; in this process the model itself is kept under a
+        local key, dropped afterwards so that a later model cannot be confused with it.
+
+        :param model: anything with SB3's ``predict``.
         """
         ref = portable(model) if self._pool is not None else (f"local-{id(model)}", None, model)
-        jobs = [(ref, config, map_name, seed, gamma, deterministic, self.env_factory) for map_name, seed in episodes]
         try:
-            return self.map(episode_expectations, jobs, on_result)
+            yield ref
         finally:
             if self._pool is None:
                 _MODELS.pop(ref[0], None)
+
+    def stream(
+        self,
+        fn: Callable[..., Any],
+        jobs: Iterator[tuple],
+        wanted: Callable[[int], bool],
+        on_result: Callable[[Any], None],
+    ) -> None:
+        """Run ``fn(*job)`` for jobs drawn from ``jobs`` for as long as ``wanted(in_flight)`` says more are needed.
+
+        For work whose amount is known only as results come in (a collection records episodes
+        until it holds enough transitions): a job is started only while ``wanted`` holds, at most
+        ``workers`` at a time, and ``on_result`` sees every result, in the order they finish.
+
+        :param fn: a module-level function (workers import it by name).
+        :param jobs: argument tuples, drawn one at a time.
+        :param wanted: given the number of jobs running, whether to start another.
+        :param on_result: called with each result; an exception it raises stops the pool.
+        """
+        if self._pool is None:
+            while wanted(0):
+                on_result(fn(*next(jobs)))
+            return
+        in_flight: set[futures.Future] = set()
+        try:
+            while True:
+                while len(in_flight) < self.workers and wanted(len(in_flight)):
+                    in_flight.add(self._pool.submit(fn, *next(jobs)))
+                if not in_flight:
+                    return
+                finished, in_flight = futures.wait(in_flight, return_when=futures.FIRST_COMPLETED)
+                for done in finished:
+                    on_result(done.result())
+        except BaseException:
+            for job in in_flight:
+                job.cancel()
+            raise

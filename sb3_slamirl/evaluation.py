@@ -12,73 +12,55 @@ long-lived agent), and the table reports how many there were.
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
-from sb3_slamirl.io import atomic_path, write_json
+from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EVALUATE, collection_config, load_model
+from sb3_slamirl.envs import PAPER_MAPS, make_env
+from sb3_slamirl.episodes import EpisodePool, spread
+from sb3_slamirl.io import atomic_path
+from sb3_slamirl.irl.expectations import RandomPolicy, feature_expectations, pool_expectations
+from sb3_slamirl.survival import Survival, write_survival
 
 AGENTS = ("random", "expert", "irl")
 _AGENT_COLORS = {"random": "#9e9e9e", "expert": "#1f77b4", "irl": "#d62728"}
-DEFAULT_MAPS = ("map1", "map2", "map3", "map4")
 
 
-@dataclass
-class Survival:
-    """Steps to SLAM failure of one agent over its episodes.
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """Settings of ``slamirl evaluate``; the command's flags take their defaults from here.
 
-    :param agent: agent name, e.g. ``"expert"``.
-    :param lengths: steps of each episode.
-    :param terminated: whether each episode ended by SLAM failure (False: the step cap).
-    :param maps: the map of each episode.
-    :param seeds: the reset seed of each episode.
+    :param agents: agents to compare, of :data:`AGENTS`.
+    :param episodes: episodes per agent.
+    :param maps: maps cycled through (None: the collection's).
+    :param seed: reset seed of episode 0 (1000: unseen by the collection).
+    :param expert: expert model (None: ``slamirl expert``'s).
+    :param irl: IRL agent model (None: ``slamirl irl``'s best).
+    :param data: collection folder whose ``config.json`` sets the env.
+    :param max_steps: step cap per episode (None: the collection's).
+    :param out: output folder.
+    :param record: write a rerun recording (.rrd) of every episode.
+    :param workers: processes running the episodes (1 with ``record``).
     """
 
-    agent: str
-    lengths: np.ndarray
-    terminated: np.ndarray
-    maps: list[str] = field(default_factory=list)
-    seeds: list[int] = field(default_factory=list)
-
-    def summary(self, confidence: float = 0.95, n_bootstrap: int = 2000, seed: int = 0) -> dict[str, Any]:
-        """Mean with a t-interval, median with a bootstrap percentile interval, and the censored count.
-
-        :param confidence: level of both intervals.
-        :param n_bootstrap: resamples for the median's interval.
-        :param seed: seed of the bootstrap.
-        """
-        x = np.asarray(self.lengths, dtype=float)
-        n = len(x)
-        mean = float(x.mean())
-        if n > 1 and x.std(ddof=1) > 0:
-            half = float(stats.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
-        else:
-            half = 0.0
-        rng = np.random.default_rng(seed)
-        medians = np.median(x[rng.integers(0, n, size=(n_bootstrap, n))], axis=1)
-        alpha = (1 - confidence) / 2
-        return {
-            "agent": self.agent,
-            "n": n,
-            "mean": mean,
-            "mean_ci": [max(mean - half, 0.0), mean + half],  # a step count is never negative
-            "median": float(np.median(x)),
-            "median_ci": [float(np.quantile(medians, alpha)), float(np.quantile(medians, 1 - alpha))],
-            "n_censored": int((~np.asarray(self.terminated, dtype=bool)).sum()),
-            "confidence": confidence,
-            "lengths": x.astype(int).tolist(),
-            "terminated": np.asarray(self.terminated, dtype=bool).tolist(),
-            "maps": list(self.maps),
-            "seeds": list(self.seeds),
-        }
+    agents: tuple[str, ...] = AGENTS
+    episodes: int = 20
+    maps: tuple[str, ...] | None = None
+    seed: int = 1000
+    expert: Path | None = None
+    irl: Path | None = None
+    data: Path = DEFAULT_DATA
+    max_steps: int | None = None
+    out: Path = DEFAULT_EVALUATE
+    record: Path | None = None
+    workers: int = 1
 
 
 def markdown_table(summaries: list[dict[str, Any]]) -> str:
@@ -162,14 +144,11 @@ def load_agent(name: str, path: str | Path | None, probe_env: Any | None, seed: 
     """The agent called ``name``: a seeded random policy, or a TabularQ loaded from ``path``.
 
     :param name: ``random``, ``expert`` or ``irl``.
-    :param path: the model file of a learnt agent; None uses the default of ``slamirl navigate``.
+    :param path: the model file of a learnt agent; None uses :func:`sb3_slamirl.artifacts.default_model_path`.
     :param probe_env: an env whose spaces the random policy samples (unused by the learnt agents).
     :param seed: seed of the random policy.
     :raises FileNotFoundError: naming the command that writes a missing model.
     """
-    from sb3_slamirl.irl import RandomPolicy
-    from sb3_slamirl.navigation.run import load_model
-
     if name == "random":
         return RandomPolicy(probe_env.observation_space, probe_env.action_space, seed=seed)
     return load_model("rl" if name == "expert" else "irl", path)
@@ -184,7 +163,7 @@ def rollouts(
     seed: int,
     recorder: Any = None,
     on_episode: Callable[[int, str, int, bool], None] | None = None,
-    pool: Any = None,
+    pool: EpisodePool | None = None,
 ) -> Survival:
     """Steps to SLAM failure of ``model`` over ``n_episodes`` episodes cycling through ``maps``.
 
@@ -201,12 +180,9 @@ def rollouts(
     :param recorder: optional :class:`sb3_slamirl.recording.Recorder` the envs log to; recorded
         episodes run in this process, one after another.
     :param on_episode: called after each episode with ``(episode, map, length, terminated)``, for progress.
-    :param pool: an :class:`sb3_slamirl.episodes.EpisodePool` running the episodes (default: this process).
+    :param pool: an :class:`~sb3_slamirl.episodes.EpisodePool` with an env factory running the
+        episodes (default: this process, on :func:`sb3_slamirl.envs.make_env`).
     """
-    from sb3_slamirl.episodes import EpisodePool, spread
-    from sb3_slamirl.expert import make_env
-    from sb3_slamirl.irl import feature_expectations
-
     episodes = spread(maps, n_episodes, seed)
 
     def report(e: int, part: Any) -> None:
@@ -215,15 +191,15 @@ def rollouts(
 
     # Only the lengths matter here, so any discount does; 0.9 is the learners' default.
     if recorder is None:
-        with EpisodePool(1) if pool is None else contextlib.nullcontext(pool) as runner:
-            parts = runner.expectations(model, config, episodes, gamma=0.9, on_result=report)
+        with EpisodePool(1, env_factory=make_env) if pool is None else contextlib.nullcontext(pool) as runner:
+            parts = pool_expectations(runner, model, config, episodes, gamma=0.9, on_result=report)
     else:
         parts = []
         envs: dict[str, Any] = {}
         try:
             for e, (map_name, episode_seed) in enumerate(episodes):
                 if map_name not in envs:
-                    envs[map_name] = make_env(config, map_name, recorder=recorder)
+                    envs[map_name] = make_env(map_name, config, recorder=recorder)
                 parts.append(feature_expectations(envs[map_name], model, n_episodes=1, gamma=0.9, seed=episode_seed))
                 report(e, parts[-1])
         finally:
@@ -238,73 +214,50 @@ def rollouts(
     )
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``slamirl evaluate``.
+def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
+    """Roll out every agent, then write ``survival.json``, ``survival.md`` and ``fig3_steps_to_failure.png``.
 
-    :param parser: the subcommand's parser.
+    :param config: the settings.
+    :return: one :meth:`Survival.summary` per agent.
+    :raises ValueError: fewer than one episode.
+    :raises FileNotFoundError: a learnt agent's model is missing (before any env is built).
     """
-    parser.add_argument("--agents", nargs="+", default=list(AGENTS), choices=AGENTS, help="agents to compare")
-    parser.add_argument("--episodes", type=int, default=20, help="episodes per agent")
-    parser.add_argument("--maps", nargs="+", default=None, help="maps cycled through (default: the collection's)")
-    parser.add_argument("--seed", type=int, default=1000, help="reset seed of episode 0 (default: unseen by collect)")
-    parser.add_argument("--expert", type=Path, default=None, help="expert model (default: slamirl expert's)")
-    parser.add_argument("--irl", type=Path, default=None, help="IRL agent model (default: slamirl irl's)")
-    parser.add_argument("--data", type=Path, default=None, help="collection folder whose config.json sets the env")
-    parser.add_argument("--max-steps", type=int, default=None, help="step cap per episode (default: the collection's)")
-    parser.add_argument("--out", type=Path, default=Path("logs/evaluate"), help="output folder")
-    parser.add_argument("--record", type=Path, default=None, help="write a rerun recording (.rrd) of every episode")
-    parser.add_argument("--workers", type=int, default=1, help="processes running the episodes (not with --record)")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl evaluate``: rollouts, ``survival.json``, ``survival.md`` and ``fig3_steps_to_failure.png``.
-
-    :param args: parsed arguments.
-    """
-    from sb3_slamirl.data.collect import collection_config
-    from sb3_slamirl.envs import ActiveSlamEnv
-    from sb3_slamirl.expert import DEFAULT_DATA
-
-    if args.episodes < 1:
-        print(f"slamirl evaluate: error: --episodes must be at least 1, got {args.episodes}")
-        return 2
-    data_dir = args.data if args.data is not None else DEFAULT_DATA
-    config = collection_config(data_dir)
-    if args.max_steps is not None:
-        config = {**config, "max_steps": args.max_steps}
-    maps = args.maps or config.get("maps") or list(DEFAULT_MAPS)
+    if config.episodes < 1:
+        raise ValueError(f"--episodes must be at least 1, got {config.episodes}")
+    out = Path(config.out)
+    env_config = collection_config(config.data)
+    if config.max_steps is not None:
+        env_config = {**env_config, "max_steps": config.max_steps}
+    maps = list(config.maps or env_config.get("maps") or PAPER_MAPS)
     models: dict[str, Any] = {}
-    try:
-        # The learnt agents first: a missing model fails before any env is built.
-        for name in sorted(args.agents, key=lambda n: n == "random"):
-            models[name] = load_agent(name, getattr(args, name, None), None, args.seed) if name != "random" else None
-    except FileNotFoundError as err:
-        print(f"slamirl evaluate: error: {err}")
-        return 2
-    if "random" in models:
-        probe = ActiveSlamEnv(map_name=maps[0], width=64, height=48, render_mode=None)
-        models["random"] = load_agent("random", None, probe, args.seed)
+    # The learnt agents first: a missing model fails before any env is built.
+    for name in config.agents:
+        if name != "random":
+            models[name] = load_agent(name, getattr(config, name), None, config.seed)
+    if "random" in config.agents:
+        probe = make_env(maps[0], {"width": 64, "height": 48})  # its spaces only
+        models["random"] = load_agent("random", None, probe, config.seed)
         probe.close()
-    models = {name: models[name] for name in args.agents}
+    models = {name: models[name] for name in config.agents}
     recorder = None
-    if args.record is not None:
+    if config.record is not None:
         from sb3_slamirl.recording import Recorder
 
-        recorder = Recorder(args.record, recording_name=f"evaluate {' '.join(args.agents)}")
-    from sb3_slamirl.episodes import EpisodePool
-
+        recorder = Recorder(config.record, recording_name=f"evaluate {' '.join(config.agents)}")
     start = time.perf_counter()
     results = []
-    pool = EpisodePool(1 if recorder is not None else args.workers)
+    pool = EpisodePool(1 if recorder is not None else config.workers, env_factory=make_env)
     try:
         for name, model in models.items():
             t0 = time.perf_counter()
 
             def progress(e: int, map_name: str, length: int, failed: bool, name: str = name) -> None:
                 ended = "SLAM lost" if failed else "step cap"
-                print(f"  {name} episode {e + 1}/{args.episodes} on {map_name}: {length} steps ({ended})", flush=True)
+                print(f"  {name} episode {e + 1}/{config.episodes} on {map_name}: {length} steps ({ended})", flush=True)
 
-            results.append(rollouts(name, model, config, maps, args.episodes, args.seed, recorder, progress, pool))
+            results.append(
+                rollouts(name, model, env_config, maps, config.episodes, config.seed, recorder, progress, pool)
+            )
             s = results[-1]
             print(
                 f"{name}: median {np.median(s.lengths):.1f}, mean {s.lengths.mean():.1f} steps to SLAM failure over "
@@ -316,12 +269,11 @@ def run(args: argparse.Namespace) -> int:
         pool.close()
         if recorder is not None:
             recorder.close()
-    summaries = [r.summary(seed=args.seed) for r in results]
-    write_json(args.out / "survival.json", {"config": config, "maps": maps, "agents": summaries})
+    summaries = write_survival(out / "survival.json", env_config, maps, results, seed=config.seed)
     table = markdown_table(summaries)
-    with atomic_path(args.out / "survival.md") as tmp:
+    with atomic_path(out / "survival.md") as tmp:
         tmp.write_text(table)
-    png = plot_survival(summaries, args.out / "fig3_steps_to_failure.png")
+    png = plot_survival(summaries, out / "fig3_steps_to_failure.png")
     print(table, end="")
-    print(f"-> {args.out / 'survival.json'}, {args.out / 'survival.md'}, {png} ({time.perf_counter() - start:.0f} s)")
-    return 0
+    print(f"-> {out / 'survival.json'}, {out / 'survival.md'}, {png} ({time.perf_counter() - start:.0f} s)")
+    return summaries

@@ -23,50 +23,63 @@ on the same seeds (``survival.json``).
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.features import expert_reward_from_features
-from sb3_slamirl.io import write_json
+from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EXPERT, collection_config, resolve_dataset
+from sb3_slamirl.envs import make_env
+from sb3_slamirl.episodes import EpisodePool, spread
+from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FAILURE_MODELS, expert_reward_from_features
+from sb3_slamirl.io import atomic_path, write_json
+from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, pool_expectations
+from sb3_slamirl.irl.learners import offline_dqn
 
-DEFAULT_DATA = Path("logs/data/random")
-DEFAULT_OUT = Path("logs/expert")
-
-ABSORBING_FAILURE_FEATURES = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
-"""φ of the absorbing state after a SLAM failure for ``--failure absorbing``: no motion, failed.
-
-``slamirl irl`` uses the same state for its learners and its feature expectations."""
-
-FAILURE_MODELS = ("absorbing", "terminal")
-"""How SLAM failure is treated: ``absorbing`` (the default) or ``terminal`` (the end of the return)."""
+ALGOS = ("tabular", "dqn")
+"""The expert's learner: ``TabularQ`` offline (the paper's) or SB3's DQN."""
 
 
-def resolve_dataset(path: str | Path) -> Path:
-    """The Minari dataset folder: ``path`` itself or ``path/dataset`` (a ``slamirl collect`` folder).
+@dataclass(frozen=True)
+class ExpertConfig:
+    """Settings of ``slamirl expert``; the command's flags take their defaults from here.
 
-    :param path: either folder.
+    :param data: collection folder or its Minari dataset.
+    :param out: output folder.
+    :param algo: one of :data:`ALGOS`.
+    :param gamma: discount factor.
+    :param n_sweeps: maximum offline Q-learning sweeps (tabular).
+    :param min_visits: entries with fewer visits are SGD-filled (tabular).
+    :param failure: one of :data:`~sb3_slamirl.features.FAILURE_MODELS` (tabular).
+    :param dqn_gradient_steps: offline gradient steps (dqn).
+    :param dqn_online_steps: online env steps after them (dqn).
+    :param exploration_rate: ε of the expert (0.05: 95 % greedy).
+    :param episodes: episodes measuring μ_E (0: skip).
+    :param maps: maps of the μ_E episodes (None: the data's).
+    :param max_steps: time limit of the μ_E episodes (None: the data's).
+    :param seed: seed of the model and of episode 0 of μ_E.
+    :param compare_random: also run a random policy on the same seeds (``survival.json``).
+    :param workers: processes running the μ_E episodes.
     """
-    path = Path(path)
-    return path / "dataset" if (path / "dataset").is_dir() else path
 
-
-def make_env(config: dict[str, Any], map_name: str, **overrides: Any) -> Any:
-    """An ActiveSlam env with the image size and dynamics the data was collected with.
-
-    :param config: the collection's ``config.json`` (or defaults when missing).
-    :param map_name: the map.
-    :param overrides: further ``ActiveSlamEnv`` keyword arguments (e.g. ``recorder``).
-    """
-    from sb3_slamirl.data.collect import CollectConfig
-    from sb3_slamirl.envs import ActiveSlamEnv
-
-    kwargs = CollectConfig().env_kwargs()  # the collection's defaults, where its config is silent
-    kwargs.update({key: config[key] for key in kwargs.keys() & config.keys()})
-    return ActiveSlamEnv(map_name=map_name, **{**kwargs, **overrides})
+    data: Path = DEFAULT_DATA
+    out: Path = DEFAULT_EXPERT
+    algo: str = "tabular"
+    gamma: float = 0.9
+    n_sweeps: int = 300
+    min_visits: int = 5
+    failure: str = "absorbing"
+    dqn_gradient_steps: int = 10_000
+    dqn_online_steps: int = 0
+    exploration_rate: float = 0.05
+    episodes: int = 20
+    maps: tuple[str, ...] | None = None
+    max_steps: int | None = None
+    seed: int = 0
+    compare_random: bool = False
+    workers: int = 1
 
 
 def learn_tabular_expert(
@@ -127,37 +140,12 @@ def learn_dqn_expert(
     :param exploration_rate: ε of the final policy's ``predict``.
     :param seed: seed of the model.
     """
-    from stable_baselines3 import DQN
-    from stable_baselines3.common.logger import configure
-    from stable_baselines3.common.utils import polyak_update
-
-    model = DQN(
-        "MlpPolicy",
-        env,
-        gamma=gamma,
-        buffer_size=len(data) + online_steps + 1,
-        learning_starts=0,
-        exploration_final_eps=exploration_rate,
-        seed=seed,
-        device="cpu",
-    )
+    fields = {
+        name: getattr(data, name)
+        for name in ("observations", "next_observations", "actions", "terminations", "truncations")
+    }
     rewards = expert_reward_from_features(data.features)
-    for i in range(len(data)):
-        model.replay_buffer.add(
-            data.observations[i : i + 1],
-            data.next_observations[i : i + 1],
-            data.actions[i : i + 1],
-            rewards[i : i + 1],
-            np.array([data.terminations[i] or data.truncations[i]]),
-            [{"TimeLimit.truncated": bool(data.truncations[i] and not data.terminations[i])}],
-        )
-    model.set_logger(configure(folder=None, format_strings=[]))
-    # DQN.train does not refresh the target network (collect_rollouts does): do it here, as its _on_step would.
-    interval = max(1, model.target_update_interval // 4)
-    for done in range(0, gradient_steps, interval):
-        model.train(gradient_steps=min(interval, gradient_steps - done), batch_size=model.batch_size)
-        polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), model.tau)
-        polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
+    model = offline_dqn(env, fields, rewards, gamma, gradient_steps, exploration_rate, seed, spare_buffer=online_steps)
     if online_steps > 0:
         model.exploration_initial_eps = exploration_rate
         model.learn(online_steps, reset_num_timesteps=False)
@@ -167,15 +155,12 @@ def learn_dqn_expert(
 
 def measure(
     model: Any, config: dict[str, Any], maps: list[str], n_episodes: int, gamma: float, seed: int, workers: int = 1
-) -> Any:
+) -> tuple[FeatureExpectations, list[str], list[int]]:
     """μ of ``model`` over ``n_episodes`` episodes cycling through ``maps``; episode ``e`` uses seed ``seed + e``.
 
     :param workers: processes running the episodes.
     :return: a :class:`sb3_slamirl.irl.FeatureExpectations` over all episodes, plus the maps and seeds.
     """
-    from sb3_slamirl.episodes import EpisodePool, spread
-    from sb3_slamirl.irl import FeatureExpectations
-
     episodes = spread(maps, n_episodes, seed)
 
     def progress(i: int, part: Any) -> None:
@@ -185,72 +170,54 @@ def measure(
             f"  {type(model).__name__} seed {episode_seed} on {map_name}: {part.lengths[0]} steps ({end})", flush=True
         )
 
-    with EpisodePool(workers) as pool:
-        parts = pool.expectations(model, config, episodes, gamma, on_result=progress)
+    with EpisodePool(workers, env_factory=make_env) as pool:
+        parts = pool_expectations(pool, model, config, episodes, gamma, on_result=progress)
     return FeatureExpectations.concatenate(parts), [m for m, _ in episodes], [s for _, s in episodes]
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``slamirl expert``."""
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="collection folder or its Minari dataset")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    parser.add_argument("--algo", choices=("tabular", "dqn"), default="tabular", help="learner")
-    parser.add_argument("--gamma", type=float, default=0.9, help="discount factor")
-    parser.add_argument("--n-sweeps", type=int, default=300, help="maximum offline Q-learning sweeps (tabular)")
-    parser.add_argument("--min-visits", type=int, default=5, help="entries with fewer visits are SGD-filled (tabular)")
-    parser.add_argument(
-        "--failure",
-        choices=FAILURE_MODELS,
-        default="absorbing",
-        help="SLAM failure ends the return, or leads to an absorbing failed state (tabular)",
-    )
-    parser.add_argument("--dqn-gradient-steps", type=int, default=10_000, help="offline gradient steps (dqn)")
-    parser.add_argument("--dqn-online-steps", type=int, default=0, help="online env steps after them (dqn)")
-    parser.add_argument(
-        "--exploration-rate", type=float, default=0.05, help="epsilon of the expert (0.05: 95%% greedy)"
-    )
-    parser.add_argument("--episodes", type=int, default=20, help="episodes measuring mu_E (0: skip)")
-    parser.add_argument("--maps", nargs="+", default=None, help="maps of the mu_E episodes (default: the data's)")
-    parser.add_argument(
-        "--max-steps", type=int, default=None, help="time limit of the mu_E episodes (default: the data's)"
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the model and of episode 0 of mu_E")
-    parser.add_argument("--compare-random", action="store_true", help="also run a random policy on the same seeds")
-    parser.add_argument("--workers", type=int, default=1, help="processes running the mu_E episodes")
+def train_expert(config: ExpertConfig) -> Path:
+    """Learn the expert, write it with its offline report, and measure μ_E (``slamirl expert``).
 
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl expert``."""
+    :param config: the settings.
+    :return: the output folder.
+    """
     from sb3_slamirl.data import load_transitions
-    from sb3_slamirl.data.collect import collection_config
 
     start = time.perf_counter()
-    dataset_dir = resolve_dataset(args.data)
+    out = Path(config.out)
+    dataset_dir = resolve_dataset(config.data)
     data = load_transitions(dataset_dir)
-    config = collection_config(dataset_dir)
-    maps = args.maps or config.get("maps") or sorted(set(data.episode_maps.tolist()))
-    if args.max_steps is not None:
-        config = {**config, "max_steps": args.max_steps}
+    env_config = collection_config(dataset_dir)
+    maps = list(config.maps or env_config.get("maps") or sorted(set(data.episode_maps.tolist())))
+    if config.max_steps is not None:
+        env_config = {**env_config, "max_steps": config.max_steps}
     print(f"{len(data)} transitions in {data.n_episodes} episodes from {dataset_dir}")
 
-    env = make_env(config, maps[0])
+    env = make_env(maps[0], env_config)
     try:
-        if args.algo == "tabular":
+        if config.algo == "tabular":
             model, report = learn_tabular_expert(
-                data, env, args.gamma, args.n_sweeps, args.min_visits, args.exploration_rate, args.failure, args.seed
+                data,
+                env,
+                config.gamma,
+                config.n_sweeps,
+                config.min_visits,
+                config.exploration_rate,
+                config.failure,
+                config.seed,
             )
             print(
                 f"TabularQ: {report.n_sweeps} sweeps in {report.seconds:.3f} s, "
                 f"{int(report.filled.sum())} of {report.filled.size} entries filled by SGD"
             )
             write_json(
-                args.out / "offline_report.json",
+                out / "offline_report.json",
                 {
                     "n_transitions": report.n_transitions,
                     "n_sweeps": report.n_sweeps,
                     "max_change": report.max_change,
                     "seconds": report.seconds,
-                    "failure": args.failure,
+                    "failure": config.failure,
                     "filled_entries": report.filled_entries,
                     "visits": report.visits,
                 },
@@ -259,61 +226,52 @@ def run(args: argparse.Namespace) -> int:
             model = learn_dqn_expert(
                 data,
                 env,
-                args.gamma,
-                args.dqn_gradient_steps,
-                args.dqn_online_steps,
-                args.exploration_rate,
-                args.seed,
+                config.gamma,
+                config.dqn_gradient_steps,
+                config.dqn_online_steps,
+                config.exploration_rate,
+                config.seed,
             )
     finally:
         env.close()
-    args.out.mkdir(parents=True, exist_ok=True)
-    model_path = args.out / "expert.zip"
-    if args.algo == "tabular":
+    out.mkdir(parents=True, exist_ok=True)
+    model_path = out / "expert.zip"
+    if config.algo == "tabular":
         model.save(model_path)
     else:
-        from sb3_slamirl.io import atomic_path
-
         with atomic_path(model_path) as tmp:
             model.save(tmp)
     print(f"expert model -> {model_path}")
 
-    if args.episodes > 0:
-        mu, episode_maps, seeds = measure(model, config, maps, args.episodes, args.gamma, args.seed, args.workers)
+    if config.episodes > 0:
+        args = (env_config, maps, config.episodes, config.gamma, config.seed, config.workers)
+        mu, episode_maps, seeds = measure(model, *args)
         write_json(
-            args.out / "mu_expert.json",
+            out / "mu_expert.json",
             {
                 **mu.to_dict(),
-                "gamma": args.gamma,
-                "algo": args.algo,
+                "gamma": config.gamma,
+                "algo": config.algo,
                 # the DQN expert's buffer ends the return at failure; slamirl irl learns with the same model
-                "failure": args.failure if args.algo == "tabular" else "terminal",
+                "failure": config.failure if config.algo == "tabular" else "terminal",
                 "maps": episode_maps,
                 "seeds": seeds,
             },
         )
         print(f"mu_E = {np.round(mu.mu, 4).tolist()}; median steps to failure {np.median(mu.lengths):.1f}")
-        if args.compare_random:
-            from sb3_slamirl.irl import RandomPolicy
+        if config.compare_random:
+            from sb3_slamirl.survival import Survival, write_survival
 
-            probe = make_env(config, maps[0])
-            random_policy = RandomPolicy(probe.observation_space, probe.action_space, seed=args.seed)
-            probe.close()
-            mu_random, _, _ = measure(random_policy, config, maps, args.episodes, args.gamma, args.seed, args.workers)
-            survival = {
-                "seeds": seeds,
-                "maps": episode_maps,
-                "expert_lengths": mu.lengths,
-                "expert_terminated": mu.terminated,
-                "random_lengths": mu_random.lengths,
-                "random_terminated": mu_random.terminated,
-                "expert_median": float(np.median(mu.lengths)),
-                "random_median": float(np.median(mu_random.lengths)),
-            }
-            write_json(args.out / "survival.json", survival)
+            random_policy = RandomPolicy(env.observation_space, env.action_space, seed=config.seed)
+            mu_random, _, _ = measure(random_policy, *args)
+            agents = [
+                Survival("expert", mu.lengths, mu.terminated, episode_maps, seeds),
+                Survival("random", mu_random.lengths, mu_random.terminated, episode_maps, seeds),
+            ]
+            summaries = write_survival(out / "survival.json", env_config, maps, agents, seed=config.seed)
             print(
                 f"median steps to SLAM failure over seeds {seeds[0]}..{seeds[-1]}: "
-                f"expert {survival['expert_median']:.1f}, random {survival['random_median']:.1f}"
+                + ", ".join(f"{s['agent']} {s['median']:.1f}" for s in summaries)
             )
-    print(f"done in {time.perf_counter() - start:.1f} s -> {args.out}")
-    return 0
+    print(f"done in {time.perf_counter() - start:.1f} s -> {out}")
+    return out

@@ -23,6 +23,14 @@ FOV_CAP = 600
 DELTA_THETA_RANGE_DEG = 30.0
 """Table 1 discretises |Δθ| over 0 to 30°; φ_Δθ is |Δθ| divided by this range."""
 
+FAILURE_MODELS: tuple[str, ...] = ("absorbing", "terminal")
+"""How SLAM failure is treated by the learners and every μ: ``absorbing`` (the default) or ``terminal``."""
+
+ABSORBING_FAILURE_FEATURES = np.array([0.0, 0.0, 0.0, 0.0, 1.0])
+"""φ of the absorbing state after a SLAM failure under the ``absorbing`` failure model: no motion, failed.
+
+``slamirl expert`` and ``slamirl irl`` use the same state for their learners and feature expectations."""
+
 
 def step_features(direction: int, delta_theta_deg: float, delta_fov: float, slam_failed: bool) -> np.ndarray:
     """φ(s, a, s') in [0, 1]^5, ordered as :data:`FEATURE_NAMES`.

@@ -1,13 +1,14 @@
 """``slamirl reproduce``: the paper's whole pipeline in one command, and its report.
 
-Stages, each a ``slamirl`` subcommand run in-process with its outputs under ``--out``:
+Stages, each the library function behind a ``slamirl`` subcommand, called in-process with its typed
+config and its outputs under ``--out``:
 
 1. ``collect``   random-policy transitions with the tracker in the loop (section 4.1);
 2. ``expert``    TabularQ offline with Algorithm 2's reward, and μ_E (section 3.3);
 3. ``irl``       max-margin IRL, Algorithm 1, and Table 2;
 4. ``evaluate``  steps to SLAM failure of the random, expert and IRL agents (Fig. 3);
 5. ``navigate``  goal navigation on four maps with the regular, RL, IRL and oracle planners (Table 3);
-6. the report, ``report.md``, with the paper's numbers side by side.
+then :func:`sb3_slamirl.report.write_report` writes ``report.md`` with the paper's numbers side by side.
 
 A stage whose artefacts are present and readable is reused, not recomputed, and the report says so;
 navigation runs are reused one by one, so an interrupted reproduction continues where it stopped.
@@ -15,18 +16,25 @@ navigation runs are reused one by one, so an interrupted reproduction continues 
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from sb3_slamirl.artifacts import LEARNT_PLANNERS, load_model, load_threshold
+from sb3_slamirl.data.collect import CollectConfig, collect
+from sb3_slamirl.envs import PAPER_MAPS
+from sb3_slamirl.episodes import EpisodePool, cached_model, portable
+from sb3_slamirl.evaluation import EvaluateConfig, evaluate
+from sb3_slamirl.expert import ExpertConfig, train_expert
 from sb3_slamirl.io import read_json, readable, write_json
+from sb3_slamirl.irl.run import IRLRunConfig, run_irl
+from sb3_slamirl.navigation.run import PLANNERS, navigate
 
-PLANNERS = ("regular", "rl", "irl", "oracle")
-NAV_MAPS = ("map1", "map2", "map3", "map4")
+NAV_MAPS = PAPER_MAPS
 
 
 @dataclass(frozen=True)
@@ -109,17 +117,6 @@ PROFILES = {"quick": QUICK, "full": FULL, "paper": PAPER}
 """Profiles by name: ``quick`` for a smoke run, ``full`` for this machine, ``paper`` for the paper's scale."""
 
 
-def run_subcommand(name: str, argv: list[str]) -> int:
-    """Run ``slamirl <name> <argv>`` in this process, exactly as the command line would."""
-    from sb3_slamirl.cli import command_parser
-
-    module, parser = command_parser(name)
-    code = int(module.run(parser.parse_args(argv)) or 0)
-    if code != 0:
-        raise RuntimeError(f"`slamirl {name} {' '.join(argv)}` failed with exit code {code}")
-    return code
-
-
 def navigation_run(
     map_name: str,
     planner: str,
@@ -134,9 +131,6 @@ def navigation_run(
     :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for the
         ``regular`` and ``oracle`` planners.
     """
-    from sb3_slamirl.episodes import cached_model
-    from sb3_slamirl.navigation.run import navigate
-
     model = None if model_ref is None else cached_model(model_ref)
     result = navigate(map_name, planner, seed=seed, model=model, threshold=threshold, data_dir=data_dir).to_dict()
     write_json(Path(out), result)
@@ -201,14 +195,14 @@ class Reproduction:
         self.compute_seconds[name] = self.compute_seconds.get(name, 0.0) + seconds
         write_json(self.compute_seconds_path, self.compute_seconds)
 
-    def _stage(self, name: str, done: bool, argv: list[str]) -> None:
+    def _stage(self, name: str, done: bool, config: Any, run: Callable[[], Any]) -> None:
         start = time.perf_counter()
         if done:
             self.reused.append(name)
             print(f"[reproduce] {name}: artefacts present and readable, reused")
         else:
-            print(f"[reproduce] {name}: slamirl {name} {' '.join(argv)}", flush=True)
-            run_subcommand(name, argv)
+            print(f"[reproduce] {name}: {config}", flush=True)
+            run()
         self.timings[name] = time.perf_counter() - start
         if not done:
             self._add_compute_seconds(name, self.timings[name])
@@ -217,41 +211,56 @@ class Reproduction:
         p = self.profile
         summary = self.data_dir / "summary.json"
         done = readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
-        argv = ["--out", str(self.data_dir), "-n", str(p.n_transitions), "--maps", *p.collect_maps]
-        argv += ["--width", str(p.width), "--height", str(p.height), "--max-steps", str(p.max_steps)]
-        argv += ["--workers", str(self.workers), "--seed", str(self.seed)]
-        self._stage("collect", done, argv)
+        config = CollectConfig(
+            maps=tuple(p.collect_maps), seed=self.seed, width=p.width, height=p.height, max_steps=p.max_steps
+        )
+        self._stage("collect", done, config, lambda: collect(self.data_dir, p.n_transitions, config, self.workers))
 
     def expert(self) -> None:
         done = readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
-        argv = ["--data", str(self.data_dir), "--out", str(self.expert_dir), "--seed", str(self.seed)]
-        argv += ["--episodes", str(self.profile.expert_episodes), "--workers", str(self.workers)]
-        self._stage("expert", done, argv)
+        config = ExpertConfig(
+            data=self.data_dir,
+            out=self.expert_dir,
+            seed=self.seed,
+            episodes=self.profile.expert_episodes,
+            workers=self.workers,
+        )
+        self._stage("expert", done, config, lambda: train_expert(config))
 
     def irl(self) -> None:
         p = self.profile
         summary = self.irl_dir / "summary.json"
         done = readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
-        argv = ["--expert", str(self.expert_dir), "--data", str(self.data_dir), "--out", str(self.irl_dir)]
-        argv += ["--max-iterations", str(p.irl_iterations), "--episodes", str(p.irl_episodes)]
-        argv += ["--eval-episodes", str(p.irl_eval_episodes), "--seed", str(self.seed), "--workers", str(self.workers)]
-        if (self.irl_dir).is_dir() and any(self.irl_dir.iterdir()):
-            argv.append("--resume")
-        self._stage("irl", done, argv)
+        config = IRLRunConfig(
+            expert=self.expert_dir,
+            data=self.data_dir,
+            out=self.irl_dir,
+            max_iterations=p.irl_iterations,
+            episodes=p.irl_episodes,
+            eval_episodes=p.irl_eval_episodes,
+            seed=self.seed,
+            workers=self.workers,
+            resume=self.irl_dir.is_dir() and any(self.irl_dir.iterdir()),
+        )
+
+        def run() -> None:
+            if run_irl(config).best is None:
+                raise RuntimeError(f"slamirl irl learnt no policy in {self.irl_dir}")
+
+        self._stage("irl", done, config, run)
 
     def evaluate(self) -> None:
         done = readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
-        argv = ["--episodes", str(self.profile.eval_episodes), "--data", str(self.data_dir)]
-        argv += ["--expert", str(self.expert_dir / "expert.zip"), "--irl", str(self._irl_model())]
-        argv += [
-            "--out",
-            str(self.eval_dir),
-            "--max-steps",
-            str(self.profile.max_steps),
-            "--workers",
-            str(self.workers),
-        ]
-        self._stage("evaluate", done, argv)
+        config = EvaluateConfig(
+            episodes=self.profile.eval_episodes,
+            data=self.data_dir,
+            expert=self.expert_dir / "expert.zip",
+            irl=self._irl_model(),
+            out=self.eval_dir,
+            max_steps=self.profile.max_steps,
+            workers=self.workers,
+        )
+        self._stage("evaluate", done, config, lambda: evaluate(config))
 
     def _irl_model(self) -> Path:
         return Path(read_json(self.irl_dir / "summary.json", "IRL summary")["best_model"])
@@ -259,9 +268,6 @@ class Reproduction:
     def navigate(self) -> list[dict[str, Any]]:
         """Every (map, planner, seed) run; a run whose JSON result exists is reused."""
         from tqdm import tqdm
-
-        from sb3_slamirl.episodes import EpisodePool, portable
-        from sb3_slamirl.navigation.run import LEARNT_PLANNERS, load_model, load_threshold
 
         p = self.profile
         start = time.perf_counter()
@@ -294,8 +300,8 @@ class Reproduction:
             self._add_compute_seconds("navigate", self.timings["navigate"])
         return [read_json(path) for path in paths]
 
-    def run(self) -> Path:
-        """Run every stage and write ``report.md``; return its path."""
+    def run(self) -> list[dict[str, Any]]:
+        """Run every stage; return the navigation results, for :func:`sb3_slamirl.report.write_report`."""
         start = time.perf_counter()
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(self.out / "profile.json", asdict(self.profile))
@@ -306,45 +312,22 @@ class Reproduction:
         self.evaluate()
         nav = self.navigate()
         self.timings["total"] = time.perf_counter() - start
-        from sb3_slamirl.report import write_report
-
-        return write_report(self, nav)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``slamirl reproduce``."""
-    parser.add_argument("--out", type=Path, default=Path("logs/reproduce"), help="output folder (resumed if present)")
-    parser.add_argument(
-        "--profile",
-        choices=tuple(PROFILES),
-        default="full",
-        help="quick: minutes, 240 transitions; full: about 1.5 h on 2 cores, 4,000 transitions; "
-        "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
-    )
-    parser.add_argument("--quick", action="store_true", help="same as --profile quick")
-    parser.add_argument("--workers", type=int, default=2, help="processes running episodes in every stage")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
-    parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: the profile's)")
+        return nav
 
 
 def _without_nav_runs(profile: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in json.loads(json.dumps(profile)).items() if k != "nav_runs"}
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl reproduce``."""
-    label = "quick" if args.quick else args.profile
-    profile = PROFILES[label]
-    if args.nav_runs is not None:
-        if args.nav_runs < 1:
-            raise ValueError(f"--nav-runs must be at least 1, got {args.nav_runs}")
-        profile = Profile(**{**asdict(profile), "nav_runs": args.nav_runs})
-    saved = args.out / "profile.json"
-    # More navigation runs only add runs, so a folder made with fewer stays valid.
+def check_profile(out: Path, profile: Profile) -> None:
+    """Refuse an output folder that holds a reproduction made with another profile.
+
+    More navigation runs only add runs, so a folder made with fewer stays valid.
+
+    :raises ValueError: naming the folder's ``profile.json``.
+    """
+    saved = Path(out) / "profile.json"
     if readable(saved) and _without_nav_runs(read_json(saved)) != _without_nav_runs(asdict(profile)):
         raise ValueError(
-            f"{args.out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
+            f"{out} holds a reproduction made with other settings ({saved}); use another --out or remove it"
         )
-    report = Reproduction(args.out, profile, workers=args.workers, seed=args.seed, label=label).run()
-    print(f"report -> {report}")
-    return 0

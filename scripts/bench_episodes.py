@@ -18,9 +18,9 @@ import time
 
 import numpy as np
 
-from sb3_slamirl.envs import ActiveSlamEnv
+from sb3_slamirl.envs import ActiveSlamEnv, make_env
 from sb3_slamirl.episodes import EpisodePool, spread
-from sb3_slamirl.irl import RandomPolicy
+from sb3_slamirl.irl import RandomPolicy, pool_expectations
 
 
 class GentlePolicy(RandomPolicy):
@@ -34,8 +34,8 @@ class GentlePolicy(RandomPolicy):
 
 def timed(workers: int, policy: RandomPolicy, config: dict, episodes: list) -> tuple[float, list[int]]:
     start = time.perf_counter()
-    with EpisodePool(workers) as pool:
-        parts = pool.expectations(policy, config, episodes, gamma=0.9)
+    with EpisodePool(workers, env_factory=make_env) as pool:
+        parts = pool_expectations(pool, policy, config, episodes, gamma=0.9)
     return time.perf_counter() - start, [int(p.lengths[0]) for p in parts]
 
 

@@ -62,9 +62,9 @@ def main() -> None:
         expert = OfflineTabularLearner(env, data, gamma=gamma).learn(FeatureGridWorld.TRUE_WEIGHTS, seed=args.seed)
         mu_expert = feature_expectations(env, expert, args.episodes, gamma, seed=args.seed).mu
     else:
+        from sb3_slamirl.artifacts import resolve_dataset
         from sb3_slamirl.data import load_transitions
         from sb3_slamirl.envs import ActiveSlamEnv
-        from sb3_slamirl.expert import resolve_dataset
 
         expert_file = read_json(args.expert / "mu_expert.json", "expert feature expectations (run slamirl expert)")
         mu_expert, gamma = np.asarray(expert_file["mu"]), float(expert_file["gamma"])

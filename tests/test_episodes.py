@@ -1,8 +1,9 @@
 import numpy as np
 import pytest
 
-from sb3_slamirl.envs import ActiveSlamEnv
+from sb3_slamirl.envs import ActiveSlamEnv, make_env
 from sb3_slamirl.episodes import EpisodePool, portable, spread
+from sb3_slamirl.irl import pool_expectations
 from sb3_slamirl.policies import TabularQ
 
 CONFIG = {"width": 160, "height": 120, "frames_per_step": 2, "max_steps": 3}
@@ -22,11 +23,11 @@ def test_two_workers_give_the_episodes_of_one_process():
     model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
     env.close()
     episodes = spread(["map1", "map2"], 2, seed=5)
-    with EpisodePool(1) as pool:
-        local = pool.expectations(model, CONFIG, episodes, gamma=0.9)
+    with EpisodePool(1, env_factory=make_env) as pool:
+        local = pool_expectations(pool, model, CONFIG, episodes, gamma=0.9)
     finished = []
-    with EpisodePool(2) as pool:
-        parallel = pool.expectations(model, CONFIG, episodes, 0.9, on_result=lambda i, _: finished.append(i))
+    with EpisodePool(2, env_factory=make_env) as pool:
+        parallel = pool_expectations(pool, model, CONFIG, episodes, 0.9, on_result=lambda i, _: finished.append(i))
     assert sorted(finished) == [0, 1]
     for a, b in zip(local, parallel):
         np.testing.assert_array_equal(a.lengths, b.lengths)

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sb3_slamirl.evaluation import Survival, markdown_table, plot_survival
+from sb3_slamirl.evaluation import markdown_table, plot_survival
+from sb3_slamirl.survival import Survival
 
 
 def test_summary_intervals_and_censoring() -> None:
@@ -35,7 +36,7 @@ def test_table_and_plot(tmp_path) -> None:
 
 
 def test_evaluate_command_end_to_end(tmp_path) -> None:
-    from sb3_slamirl.cli import main
+    from sb3_slamirl.commands import main
     from sb3_slamirl.io import read_json, write_json
 
     data = tmp_path / "data"

@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 from sb3_slamirl import expert
+from sb3_slamirl.commands import expert as expert_command
 from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
-from sb3_slamirl.features import expert_reward_from_features
+from sb3_slamirl.envs import make_env
+from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, expert_reward_from_features
 from sb3_slamirl.policies import TabularQ
 
 CONFIG = CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
@@ -45,7 +47,7 @@ def test_collect_resumes_and_keeps_what_was_recorded(collection):
 def test_tabular_q_on_active_slam_uses_table_one(collection):
     out, *_ = collection
     data = load_transitions(out / "dataset")
-    env = expert.make_env(CONFIG.to_dict(), "map1")
+    env = make_env("map1", CONFIG.to_dict())
     try:
         model = TabularQ("TabularPolicy", env, seed=0)
         assert model.q_table.shape == (20, 40)
@@ -64,11 +66,11 @@ def test_tabular_q_on_active_slam_uses_table_one(collection):
 def test_expert_command_writes_model_and_mu(collection, tmp_path):
     out, *_ = collection
     parser = argparse.ArgumentParser()
-    expert.add_arguments(parser)
+    expert_command.add_arguments(parser)
     args = parser.parse_args(["--data", str(out), "--out", str(tmp_path), "--episodes", "1", "--seed", "3"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        assert expert.run(args) == 0
+        assert expert_command.run(args) == 0
     mu = json.loads((tmp_path / "mu_expert.json").read_text())
     assert len(mu["mu"]) == 5 and mu["seeds"] == [3] and mu["maps"] == ["map1"]
     assert json.loads((tmp_path / "offline_report.json").read_text())["n_transitions"] == 12
@@ -78,7 +80,7 @@ def test_expert_command_writes_model_and_mu(collection, tmp_path):
 def test_dqn_option_learns_from_the_logged_buffer(collection):
     out, *_ = collection
     data = load_transitions(out / "dataset")
-    env = expert.make_env(CONFIG.to_dict(), "map1")
+    env = make_env("map1", CONFIG.to_dict())
     try:
         model = expert.learn_dqn_expert(
             data, env, 0.9, gradient_steps=40, online_steps=0, exploration_rate=0.05, seed=0
@@ -108,7 +110,7 @@ def reference():
         terminations=arrays.pop("terminations"),
         features=arrays.pop("features"),
     )
-    env = expert.make_env(CollectConfig(maps=("map1", "map2"), width=320, height=240, max_steps=30).to_dict(), "map1")
+    env = make_env("map1", CollectConfig(maps=("map1", "map2"), width=320, height=240, max_steps=30).to_dict())
     yield data, env, arrays
     env.close()
 
@@ -120,7 +122,7 @@ def test_offline_learning_with_rewards_passed_in_equals_the_experts_table(refere
     model, _ = expert.learn_tabular_expert(data, env, 0.9, 300, 5, 0.05, failure, 0)
     np.testing.assert_allclose(model.q_table, tables[f"q_{failure}"], rtol=1e-12, atol=1e-9)
     # the caller's rewards and failure model, straight into TabularQ: Algorithm 2 and its failed, motionless step
-    absorbing = float(expert_reward_from_features(expert.ABSORBING_FAILURE_FEATURES))
+    absorbing = float(expert_reward_from_features(ABSORBING_FAILURE_FEATURES))
     direct = TabularQ("TabularPolicy", env, gamma=0.9, seed=0)
     direct.learn_offline(
         data,

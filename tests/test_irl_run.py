@@ -17,13 +17,13 @@ def test_table2_puts_learnt_weights_next_to_the_papers():
     assert "cosine(learnt, paper) = 1.000" in markdown
 
 
-def gridworld(config, map_name):
+def gridworld(map_name, config):
     return FeatureGridWorld(size=config[map_name])
 
 
 def test_multi_map_estimator_cycles_maps_with_per_episode_seeds():
     config = {"small": 3, "large": 6}
-    envs = {name: gridworld(config, name) for name in config}
+    envs = {name: gridworld(name, config) for name in config}
     space = envs["small"].action_space
     with EpisodePool(1, env_factory=gridworld) as pool:
         estimator = MultiMapEstimator(pool, config, ["small", "large"], gamma=0.9)

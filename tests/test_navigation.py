@@ -10,6 +10,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
+from sb3_slamirl.artifacts import threshold_from_transitions
 from sb3_slamirl.envs.active_slam import ActiveSlamEnv
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
@@ -23,9 +24,9 @@ from sb3_slamirl.navigation.path import (
     quintic_hermite,
 )
 from sb3_slamirl.navigation.planners import RegularPlanner, SlamSafePlanner
-from sb3_slamirl.navigation.run import navigate, threshold_from_transitions
-from sb3_slamirl.navigation.threshold import choose_threshold
+from sb3_slamirl.navigation.run import navigate
 from sb3_slamirl.policies import TabularQ
+from sb3_slamirl.threshold import choose_threshold
 
 TURNS = np.linspace(-27, 27, 37)
 ACTIONS = ActionTable(np.repeat([1.0, -1.0], 37), np.tile(TURNS, 2))
@@ -307,3 +308,66 @@ def test_a_users_own_map_runs_through_navigate_and_the_certification(tmp_path) -
     assert (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns == stamp
     with pytest.raises(ValueError, match="unknown certification planners \\['irl'\\]"):
         certify([str(path)], planners=("irl",), out=tmp_path / "other")
+
+
+def _exhaustive_costs(follower: WaypointFollower, pose: np.ndarray, allowed: np.ndarray, horizon: int) -> np.ndarray:
+    """The follower's look-ahead cost the plain way: every sequence of allowed actions, every arc
+    sampled every half cell with the public motion model, no pruning."""
+    n = max(2, int(np.ceil(2 * follower.step_length / follower.map_spec.resolution)))
+
+    def step(start: np.ndarray, target: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        (point, tangent), ends = target, predict_poses(start, follower.actions, follower.step_length)
+        cost = np.hypot(ends[..., 0] - point[0], ends[..., 1] - point[1])
+        cost += (
+            follower.heading_weight * (1 - np.cos(ends[..., 2]) * tangent[0] - np.sin(ends[..., 2]) * tangent[1]) / 2
+        )
+        blocked, grazing = np.zeros(cost.shape, bool), np.zeros(cost.shape, bool)
+        for w in np.linspace(1 / n, 1, n):
+            mid = predict_poses(start, follower.actions, follower.step_length, w)[..., :2].reshape(-1, 2)
+            blocked |= ~points_free(follower.map_spec, mid).reshape(cost.shape)
+            grazing |= ~points_free(follower._cautious, mid).reshape(cost.shape)
+        blocked |= follower._bumped(start, ends)
+        return ends, cost + 100.0 * blocked + 5.0 * grazing
+
+    def least(starts: np.ndarray, targets: list) -> np.ndarray:
+        ends, cost = step(starts, targets[0])
+        ends, cost = ends[..., allowed, :], cost[..., allowed]
+        if len(targets) > 1:
+            cost = cost + least(ends, targets[1:])
+        return cost.min(axis=-1)
+
+    targets = [follower.target(pose, float(k)) for k in range(1, horizon + 1)]
+    first, cost1 = step(pose, targets[0])
+    cost = cost1 + (least(first, targets[1:]) if horizon > 1 else 0.0)
+    goal = follower.path.goal
+    reached = (np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < follower.goal_radius) & (cost1 < 100.0)
+    cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
+    return cost
+
+
+@pytest.mark.parametrize("map_name", ["map1", "map3", "map4"])
+def test_pruned_look_ahead_equals_the_exhaustive_one(map_name: str) -> None:
+    from sb3_slamirl.envs.maps import make_map
+
+    spec = make_map(map_name)
+    rng = np.random.default_rng(7)
+    path = plan_path(spec, spec.starts["S"][:2], spec.goals["G"], 0.5)
+    checked = 0
+    for _ in range(5):
+        s = rng.uniform(0, path.length)
+        point, tangent = path.point_at(s)
+        pose = np.array([*(point + rng.normal(0, 0.3, 2)), np.arctan2(tangent[1], tangent[0]) + rng.normal(0, 0.4)])
+        if not spec.is_free(*pose[:2]):
+            continue
+        bumps = [(*pose[:2], *tangent)] if checked % 2 else []
+        allowed = rng.random(len(ACTIONS)) < rng.uniform(0.2, 0.9)
+        for horizon in (2, 3):
+            follower = WaypointFollower(path, ACTIONS, 1.0, spec, bumps=bumps)
+            follower.progress = max(0.0, s - 0.5)
+            reference = _exhaustive_costs(follower, pose, allowed, horizon)
+            follower.progress = max(0.0, s - 0.5)
+            costs = follower.costs(pose, allowed, horizon)
+            assert np.allclose(costs, reference, rtol=0, atol=1e-9)
+            assert np.argmin(costs) == np.argmin(reference)
+        checked += 1
+    assert checked >= 3

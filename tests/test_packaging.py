@@ -21,7 +21,7 @@ def test_env_is_registered_on_import():
 
 def test_cli_lists_every_command():
     out = subprocess.run(
-        [sys.executable, "-m", "sb3_slamirl.cli", "--help"], capture_output=True, text=True, check=False
+        [sys.executable, "-m", "sb3_slamirl.commands", "--help"], capture_output=True, text=True, check=False
     ).stdout
     for name in ("collect", "expert", "irl", "evaluate", "navigate", "reproduce"):
         assert name in out

@@ -2,10 +2,11 @@ import argparse
 
 import pytest
 
+from sb3_slamirl.commands.reproduce import run
 from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.certify import wilson_interval
 from sb3_slamirl.report import comparisons, table3, table3_markdown
-from sb3_slamirl.reproduce import QUICK, run
+from sb3_slamirl.reproduce import QUICK
 
 
 def _result(map_name, planner, success, reason):

@@ -1,6 +1,7 @@
 """The whole pipeline at a toy scale: every stage runs for real, in this process, and the report is written."""
 
 from sb3_slamirl.io import read_json
+from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import Profile, Reproduction
 
 TINY = Profile(
@@ -20,7 +21,8 @@ TINY = Profile(
 
 
 def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
-    report = Reproduction(tmp_path, TINY, workers=1, label="tiny").run()
+    first_run = Reproduction(tmp_path, TINY, workers=1, label="tiny")
+    report = write_report(first_run, first_run.run())
     text = report.read_text()
     for heading in ("## Table 2", "## Fig. 3", "## Table 3"):
         assert heading in text
@@ -29,7 +31,7 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     assert runs == ["map2_irl_seed0.json", "map2_oracle_seed0.json", "map2_regular_seed0.json", "map2_rl_seed0.json"]
     assert read_json(tmp_path / "navigate" / "map2_rl_seed0.json")["planner"] == "rl"
     again = Reproduction(tmp_path, TINY, workers=1, label="tiny")
-    again.run()
+    write_report(again, again.run())
     assert again.reused == ["collect", "expert", "irl", "evaluate", "navigate"]
     # The stages' computing times survive the reuse, so the second report still states their cost.
     first = read_json(tmp_path / "stage_seconds.json")

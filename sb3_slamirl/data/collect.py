@@ -14,14 +14,11 @@ episodes hold ``n_transitions`` steps, they are consolidated into the Minari dat
 
 from __future__ import annotations
 
-import argparse
-import concurrent.futures as futures
-import multiprocessing
 import os
 import re
-import sys
 import time
 import warnings
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -29,12 +26,10 @@ from typing import Any
 import numpy as np
 
 from sb3_slamirl.data.dataset import INFO_FIELDS, EpisodeRecord, TransitionDataset, write_minari
+from sb3_slamirl.envs import MAP_NAMES, PAPER_MAPS, make_env
+from sb3_slamirl.episodes import EpisodePool, cached_env
 from sb3_slamirl.io import read_json, write_json, write_npz
-
-DEFAULT_MAPS: tuple[str, ...] = ("map1", "map2", "map3", "map4")
-"""The four hand-made textured maps."""
-
-DEFAULT_OUT = Path("logs/data/random")
+from sb3_slamirl.slam.types import TrackingState
 
 
 class CollectionError(RuntimeError):
@@ -60,7 +55,7 @@ class CollectConfig:
     :param actuation_noise: σ of the env's actuation noise.
     """
 
-    maps: tuple[str, ...] = DEFAULT_MAPS
+    maps: tuple[str, ...] = PAPER_MAPS
     seed: int = 0
     width: int = 320
     height: int = 240
@@ -72,43 +67,9 @@ class CollectConfig:
         """JSON-ready form."""
         return {**self.__dict__, "maps": list(self.maps)}
 
-    def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of ``ActiveSlamEnv`` (without the map)."""
-        return {
-            "width": self.width,
-            "height": self.height,
-            "max_steps": self.max_steps,
-            "frames_per_step": self.frames_per_step,
-            "actuation_noise": self.actuation_noise,
-            "render_mode": None,
-        }
-
-
-# One env per map, per process: building a pybullet world takes seconds, an episode reuses it.
-_ENVS: dict[str, Any] = {}
-_ENV_KWARGS: dict[str, Any] = {}
-
-
-def _init_worker(env_kwargs: dict[str, Any]) -> None:
-    if env_kwargs != _ENV_KWARGS:  # envs built with other settings must not be reused
-        for env in _ENVS.values():
-            env.close()
-        _ENVS.clear()
-        _ENV_KWARGS.clear()
-        _ENV_KWARGS.update(env_kwargs)
-    # Workers share the machine's cores; each should not also spawn a thread per core.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import cv2
-
-    cv2.setNumThreads(1)
-
-
-def _env(map_name: str) -> Any:
-    if map_name not in _ENVS:
-        from sb3_slamirl.envs import ActiveSlamEnv
-
-        _ENVS[map_name] = ActiveSlamEnv(map_name=map_name, **_ENV_KWARGS)
-    return _ENVS[map_name]
+    def env_settings(self) -> dict[str, Any]:
+        """The settings :func:`sb3_slamirl.envs.make_env` builds the collection's env from."""
+        return {key: value for key, value in self.to_dict().items() if key not in ("maps", "seed")}
 
 
 def record_episode(env: Any, seed: int, map_name: str) -> EpisodeRecord:
@@ -154,18 +115,18 @@ def _info_value(key: str, info: dict[str, Any]) -> Any:
         return np.zeros(shape, dtype=dtype)
     value = info[key]
     if key == "tracker_state":
-        from sb3_slamirl.slam.types import TrackingState
-
         value = TrackingState[value].value if isinstance(value, str) else int(value)
     return np.asarray(value, dtype=dtype)
 
 
-def _record_chunk(episode: int, seed: int, map_name: str, chunk_dir: str) -> tuple[int, int, str]:
+def _record_chunk(
+    episode: int, seed: int, map_name: str, chunk_dir: str, settings: dict[str, Any]
+) -> tuple[int, int, str]:
     """Record episode ``episode`` into its chunk file; return (episode, steps, error); steps 0 when skipped."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            record = record_episode(_env(map_name), seed, map_name)
+            record = record_episode(cached_env(settings, map_name, make_env), seed, map_name)
         except RuntimeError as err:  # the tracker did not initialise: skip this seed for good
             write_json(
                 Path(chunk_dir) / f"ep_{episode:06d}.skip.json", {"seed": seed, "map": map_name, "error": str(err)}
@@ -210,7 +171,7 @@ def contiguous_steps(lengths: dict[int, int]) -> tuple[int, int]:
 
 
 def collect(
-    out: str | os.PathLike = DEFAULT_OUT,
+    out: str | os.PathLike,
     n_transitions: int = 13_500,
     config: CollectConfig | None = None,
     workers: int = 1,
@@ -240,8 +201,6 @@ def collect(
             )
         config = saved
     config = config or CollectConfig()
-    from sb3_slamirl.envs import MAP_NAMES
-
     unknown = [m for m in config.maps if m not in MAP_NAMES]
     if unknown or not config.maps:
         raise ValueError(f"unknown maps {unknown or config.maps}; valid choices: {list(MAP_NAMES)}")
@@ -256,21 +215,23 @@ def collect(
     failed_resets = 0
     bar = _progress(progress_bar, n_transitions, min(resumed_steps, n_transitions))
 
-    def todo():
+    def todo() -> Iterator[tuple[int, int, str, str, dict[str, Any]]]:
         episode = 0
         while True:
             if episode not in lengths:
-                yield episode
+                yield episode, config.seed + episode, config.maps[episode % len(config.maps)], str(chunk_dir), settings
             episode += 1
 
-    def submit_more() -> bool:
+    def wanted(in_flight: int) -> bool:
+        # Start another episode only while those running are not expected to reach n_transitions.
         done, _ = contiguous_steps(lengths)
         recorded = [v for v in lengths.values() if v > 0]
         mean_len = float(np.mean(recorded)) if recorded else 1.0
-        return done + mean_len * len(in_flight) < n_transitions
+        return done + mean_len * in_flight < n_transitions
 
-    def record_result(episode: int, steps: int, error: str) -> None:
+    def record_result(result: tuple[int, int, str]) -> None:
         nonlocal recorded_now, failed_resets
+        episode, steps, error = result
         lengths[episode] = steps
         recorded_now += steps
         failed_resets = failed_resets + 1 if error else 0
@@ -283,36 +244,10 @@ def collect(
             )
         bar.update(max(0, min(contiguous_steps(lengths)[0], n_transitions) - bar.n))
 
-    episodes = todo()
-    in_flight: dict[Any, int] = {}
+    settings = config.env_settings()
     try:
-        if workers == 1:
-            _init_worker(config.env_kwargs())
-            while contiguous_steps(lengths)[0] < n_transitions:
-                e = next(episodes)
-                record_result(*_record_chunk(e, config.seed + e, config.maps[e % len(config.maps)], str(chunk_dir)))
-        else:
-            context = multiprocessing.get_context("spawn")
-            with futures.ProcessPoolExecutor(
-                workers, mp_context=context, initializer=_init_worker, initargs=(config.env_kwargs(),)
-            ) as pool:
-                try:
-                    while contiguous_steps(lengths)[0] < n_transitions or in_flight:
-                        while len(in_flight) < workers and submit_more():
-                            e = next(episodes)
-                            job = pool.submit(
-                                _record_chunk, e, config.seed + e, config.maps[e % len(config.maps)], str(chunk_dir)
-                            )
-                            in_flight[job] = e
-                        if not in_flight:
-                            continue
-                        finished, _ = futures.wait(in_flight, return_when=futures.FIRST_COMPLETED)
-                        for job in finished:
-                            del in_flight[job]
-                            record_result(*job.result())
-                except BaseException:
-                    pool.shutdown(wait=False, cancel_futures=True)
-                    raise
+        with EpisodePool(workers, env_factory=make_env) as pool:
+            pool.stream(_record_chunk, todo(), wanted, record_result)
     finally:
         bar.close()
     seconds = time.perf_counter() - start
@@ -340,8 +275,6 @@ def consolidate(out: str | os.PathLike, n_transitions: int) -> TransitionDataset
     :param n_transitions: transitions to keep; the last episode is cut to fit.
     :return: the transitions written.
     """
-    from sb3_slamirl.envs import ActiveSlamEnv
-
     out = Path(out)
     config = _read_config(out / "config.json")
     lengths = scan_chunks(out / "chunks")
@@ -361,23 +294,13 @@ def consolidate(out: str | os.PathLike, n_transitions: int) -> TransitionDataset
         episodes.append(record)
         kept += len(record)
     # The dataset stores the env's exact spaces, so build one env to read them.
-    env = ActiveSlamEnv(map_name=config.maps[0], **config.env_kwargs())
+    env = make_env(config.maps[0], config.env_settings())
     try:
         observation_space, action_space = env.observation_space, env.action_space
     finally:
         env.close()
     write_minari(out / "dataset", episodes, observation_space, action_space, {"collect": config.to_dict()})
     return TransitionDataset.from_episodes(episodes)
-
-
-def collection_config(path: str | os.PathLike) -> dict[str, Any]:
-    """The settings in a collection's ``config.json``, or {} when it has none.
-
-    :param path: ``slamirl collect``'s folder, or the ``dataset`` folder inside it.
-    """
-    path = Path(path)
-    config = (path.parent if path.name == "dataset" else path) / "config.json"
-    return read_json(config, "collection config") if config.is_file() else {}
 
 
 def _read_config(path: Path) -> CollectConfig:
@@ -392,45 +315,3 @@ def _progress(enabled: bool, total: int, initial: int) -> Any:
     from tqdm import tqdm
 
     return tqdm(total=total, initial=initial, unit="step", desc="collect", disable=not enabled, smoothing=0.05)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``slamirl collect``."""
-    parser.add_argument("-n", "--n-transitions", type=int, default=13_500, help="transitions to record")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="collection folder (resumed if it exists)")
-    parser.add_argument("--maps", nargs="+", default=list(DEFAULT_MAPS), help="maps visited in turn")
-    parser.add_argument("--seed", type=int, default=0, help="seed of episode 0 (episode e uses seed + e)")
-    parser.add_argument("--workers", type=int, default=1, help="processes recording in parallel")
-    parser.add_argument("--width", type=int, default=320, help="image width, pixels")
-    parser.add_argument("--height", type=int, default=240, help="image height, pixels")
-    parser.add_argument("--max-steps", type=int, default=200, help="episode time limit")
-    parser.add_argument("--frames-per-step", type=int, default=4, help="frames tracked per step")
-    parser.add_argument("--actuation-noise", type=float, default=0.0, help="sigma of the actuation noise")
-    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl collect``."""
-    config = CollectConfig(
-        maps=tuple(args.maps),
-        seed=args.seed,
-        width=args.width,
-        height=args.height,
-        max_steps=args.max_steps,
-        frames_per_step=args.frames_per_step,
-        actuation_noise=args.actuation_noise,
-    )
-    try:
-        summary = collect(args.out, args.n_transitions, config, args.workers, progress_bar=not args.no_progress)
-    except CollectionError as err:
-        print(f"slamirl collect: {err}; what was recorded is kept in {args.out / 'chunks'}", file=sys.stderr)
-        return 1
-    rate = summary["transitions_per_second"]
-    print(
-        f"{summary['transitions']} transitions in {summary['episodes']} episodes "
-        f"({summary['failures']} SLAM failures) -> {summary['dataset']}"
-        + (f"; {rate:.2f} transitions/s this run with {args.workers} worker(s)" if rate else "")
-    )
-    for line in summary["skipped_resets"]:
-        print(f"skipped: {line}")
-    return 0

@@ -2,7 +2,8 @@
 
 - :func:`linear_reward` and :func:`check_weights`: the one reward path ``R = w · φ``;
   :class:`LinearRewardWrapper`: that reward on an env, weights settable at run time.
-- :func:`feature_expectations`: μ(π) of a model by Monte Carlo (eq. 4);
+- :func:`feature_expectations`: μ(π) of a model by Monte Carlo (eq. 4); :func:`pool_expectations`:
+  the same, one seeded episode per job, over an :class:`~sb3_slamirl.episodes.EpisodePool`;
   :func:`demonstration_feature_expectations`: μ_E from recorded trajectories or a dataset.
 - :func:`max_margin_step` (the paper's QP, cvxpy) and :func:`projection_step` (Abbeel and Ng): new weights.
 - :class:`MaxMarginIRL`: the loop of Algorithm 1 over a :class:`Learner` (:class:`OfflineTabularLearner`,
@@ -17,7 +18,9 @@ from sb3_slamirl.irl.expectations import (
     absorbing_tail,
     demonstration_feature_expectations,
     discounted_feature_sum,
+    episode_expectations,
     feature_expectations,
+    pool_expectations,
 )
 from sb3_slamirl.irl.learners import (
     Learner,
@@ -61,9 +64,11 @@ __all__ = [
     "collect_random_transitions",
     "demonstration_feature_expectations",
     "discounted_feature_sum",
+    "episode_expectations",
     "feature_expectations",
     "linear_reward",
     "max_margin_step",
+    "pool_expectations",
     "projection_step",
     "solve_weights",
 ]

@@ -43,6 +43,8 @@ import numpy as np
 from stable_baselines3.common.utils import is_vectorized_observation
 from stable_baselines3.common.vec_env import VecEnv
 
+from sb3_slamirl.episodes import EpisodePool, cached_env, cached_model
+
 
 class Predictor(Protocol):
     """Anything with SB3's ``predict`` (all SB3 algorithms and policies, ``TabularQ``)."""
@@ -419,3 +421,52 @@ def _demonstration_features(demo: Any, index: int) -> tuple[np.ndarray, bool]:
         f"demonstration {index} is a {type(demo).__name__}: expected a trajectory (obs, acts, infos, terminal), "
         "a Minari EpisodeData or a (T, k) feature array"
     )
+
+
+def episode_expectations(
+    ref: tuple[str, Any, Any],
+    config: dict[str, Any],
+    map_name: str,
+    seed: int,
+    gamma: float,
+    deterministic: bool,
+    env_factory: Any,
+) -> FeatureExpectations:
+    """μ of one episode of the referenced model on ``map_name``, reset with ``seed`` (an :class:`EpisodePool` job).
+
+    :param ref: the model, as :meth:`sb3_slamirl.episodes.EpisodePool.shared` gives it.
+    :param config: env settings passed to ``env_factory``.
+    :param map_name: the map (or any env name the factory knows).
+    :param seed: the episode's reset seed.
+    :param gamma: discount factor.
+    :param deterministic: greedy actions instead of the model's own exploration.
+    :param env_factory: builds the env from ``(map_name, config)``.
+    """
+    env = cached_env(config, map_name, env_factory)
+    return feature_expectations(env, cached_model(ref), 1, gamma, seed=seed, deterministic=deterministic)
+
+
+def pool_expectations(
+    pool: EpisodePool,
+    model: Any,
+    config: dict[str, Any],
+    episodes: Sequence[tuple[str, int]],
+    gamma: float,
+    deterministic: bool = False,
+    on_result: Any = None,
+) -> list[FeatureExpectations]:
+    """μ of each single episode ``(map, seed)`` of ``model``, run by ``pool`` on its env factory's envs, in order.
+
+    :param pool: the :class:`~sb3_slamirl.episodes.EpisodePool`; its ``env_factory`` builds the envs.
+    :param model: anything with SB3's ``predict``; an SB3 algorithm travels to workers as its zip.
+    :param config: env settings, e.g. the collection's ``config.json``.
+    :param episodes: ``(map name, reset seed)`` of each episode.
+    :param gamma: discount factor of μ.
+    :param deterministic: greedy actions instead of the model's own exploration.
+    :param on_result: called with ``(index, FeatureExpectations)`` as each episode finishes.
+    """
+    if pool.env_factory is None:
+        raise ValueError("pool_expectations needs an EpisodePool with an env_factory")
+    with pool.shared(model) as ref:
+        jobs = [(ref, config, map_name, seed, gamma, deterministic, pool.env_factory) for map_name, seed in episodes]
+        return pool.map(episode_expectations, jobs, on_result)

@@ -1,6 +1,6 @@
 """The learner protocol of the IRL loop: train a fresh policy for the reward ``w · φ``.
 
-Two learners cover the paper and its option:
+Three learners cover the paper and its options:
 
 - :class:`OfflineTabularLearner`: ``TabularQ.learn_offline`` over logged transitions (the paper's
   section 4.1: fast, no env in the loop);
@@ -188,46 +188,76 @@ class OfflineDQNLearner:
         :param weights: reward weights, one per feature.
         :param seed: seed of the model.
         """
-        from stable_baselines3 import DQN
-        from stable_baselines3.common.logger import configure
-        from stable_baselines3.common.utils import polyak_update
-
         f = self.fields
-        n = len(f["actions"])
-        model = DQN(
-            "MlpPolicy",
-            self.env,
-            gamma=self.gamma,
-            buffer_size=n + 1,
-            learning_starts=0,
-            exploration_final_eps=self.exploration_rate,
-            seed=seed,
-            device="cpu",
-            **self.dqn_kwargs,
-        )
         rewards = linear_reward(f["features"], weights)
-        terminations, truncations = f["terminations"].astype(bool), f["truncations"].astype(bool)
         if self.absorbing_features is not None:
             tail = self.gamma / (1.0 - self.gamma) * float(linear_reward(self.absorbing_features, weights))
-            rewards = rewards + np.where(terminations, tail, 0.0)
-        for i in range(n):
-            model.replay_buffer.add(
-                f["observations"][i : i + 1],
-                f["next_observations"][i : i + 1],
-                f["actions"][i : i + 1],
-                rewards[i : i + 1],
-                np.array([terminations[i] or truncations[i]]),
-                [{"TimeLimit.truncated": bool(truncations[i] and not terminations[i])}],
-            )
-        model.set_logger(configure(folder=None, format_strings=[]))
-        # DQN.train does not refresh the target network (collect_rollouts does): do it between chunks.
-        interval = max(1, model.target_update_interval // 4)
-        for done in range(0, self.gradient_steps, interval):
-            model.train(gradient_steps=min(interval, self.gradient_steps - done), batch_size=model.batch_size)
-            polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), model.tau)
-            polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
-        model.exploration_rate = self.exploration_rate
-        return model
+            rewards = rewards + np.where(f["terminations"].astype(bool), tail, 0.0)
+        return offline_dqn(
+            self.env, f, rewards, self.gamma, self.gradient_steps, self.exploration_rate, seed, self.dqn_kwargs
+        )
+
+
+def offline_dqn(
+    env: gym.Env,
+    fields: Mapping[str, np.ndarray],
+    rewards: np.ndarray,
+    gamma: float,
+    gradient_steps: int,
+    exploration_rate: float,
+    seed: int,
+    dqn_kwargs: dict[str, Any] | None = None,
+    spare_buffer: int = 0,
+) -> Any:
+    """SB3's DQN with every logged transition in its replay buffer, trained ``gradient_steps`` steps on them.
+
+    :param env: the env the policy will act in (its spaces; no step is taken).
+    :param fields: ``observations``, ``next_observations``, ``actions``, ``terminations`` and
+        ``truncations`` arrays of the transitions.
+    :param rewards: the reward of each transition.
+    :param gamma: discount factor.
+    :param gradient_steps: offline gradient steps.
+    :param exploration_rate: ε of the returned model (its ``predict`` and any later ``learn``).
+    :param seed: seed of the model.
+    :param dqn_kwargs: further keyword arguments of ``DQN``.
+    :param spare_buffer: replay-buffer room beyond the logged transitions, for online steps afterwards.
+    """
+    from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.utils import polyak_update
+
+    n = len(fields["actions"])
+    model = DQN(
+        "MlpPolicy",
+        env,
+        gamma=gamma,
+        buffer_size=n + spare_buffer + 1,
+        learning_starts=0,
+        exploration_final_eps=exploration_rate,
+        seed=seed,
+        device="cpu",
+        **(dqn_kwargs or {}),
+    )
+    terminations = np.asarray(fields["terminations"]).astype(bool)
+    truncations = np.asarray(fields["truncations"]).astype(bool)
+    for i in range(n):
+        model.replay_buffer.add(
+            fields["observations"][i : i + 1],
+            fields["next_observations"][i : i + 1],
+            fields["actions"][i : i + 1],
+            rewards[i : i + 1],
+            np.array([terminations[i] or truncations[i]]),
+            [{"TimeLimit.truncated": bool(truncations[i] and not terminations[i])}],
+        )
+    model.set_logger(configure(folder=None, format_strings=[]))
+    # DQN.train does not refresh the target network (collect_rollouts does): do it between chunks.
+    interval = max(1, model.target_update_interval // 4)
+    for done in range(0, gradient_steps, interval):
+        model.train(gradient_steps=min(interval, gradient_steps - done), batch_size=model.batch_size)
+        polyak_update(model.q_net.parameters(), model.q_net_target.parameters(), model.tau)
+        polyak_update(model.batch_norm_stats, model.batch_norm_stats_target, 1.0)
+    model.exploration_rate = exploration_rate
+    return model
 
 
 class OnlineLearner:

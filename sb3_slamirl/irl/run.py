@@ -20,22 +20,85 @@ and ``summary.json`` (stop reason, iterations, wall time, best iteration).
 
 from __future__ import annotations
 
-import argparse
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.features import FEATURE_NAMES
+from sb3_slamirl.artifacts import (
+    DEFAULT_DATA,
+    DEFAULT_EXPERT,
+    DEFAULT_IRL,
+    collection_config,
+    expert_failure_model,
+    resolve_dataset,
+)
+from sb3_slamirl.envs import make_env
+from sb3_slamirl.episodes import EpisodePool, spread
+from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FEATURE_NAMES
 from sb3_slamirl.io import atomic_path, read_json, write_json
+from sb3_slamirl.irl.expectations import FeatureExpectations, absorbing_tail, pool_expectations
+from sb3_slamirl.irl.learners import OfflineDQNLearner, OfflineTabularLearner
+from sb3_slamirl.irl.loop import IRLConfig, MaxMarginIRL
 
 PAPER_WEIGHTS = dict(zip(FEATURE_NAMES, (0.0801, -0.1831, -0.4698, 0.3127, -0.8009)))
 """Table 2 of the paper: the weights its IRL found, by feature."""
 
-DEFAULT_EXPERT = Path("logs/expert")
-DEFAULT_DATA = Path("logs/data/random")
-DEFAULT_OUT = Path("logs/irl")
+_LOOP = IRLConfig()  # the loop's own defaults, which the stage shares where it has no reason to differ
+
+
+@dataclass(frozen=True)
+class IRLRunConfig:
+    """Settings of ``slamirl irl``; the command's flags take their defaults from here.
+
+    :param expert: ``slamirl expert``'s output folder.
+    :param data: ``slamirl collect``'s folder (or its dataset).
+    :param out: output folder.
+    :param method: weight step, ``max_margin`` or ``projection``.
+    :param learner: inner RL learner, ``tabular`` or ``dqn``.
+    :param failure: failure model of the learners and of every μ (None: the expert's).
+    :param max_iterations: most policies learnt after the random one.
+    :param epsilon: ε of Algorithm 1's stop tests.
+    :param episodes: episodes per μ estimate (the paper: 20).
+    :param eval_episodes: held-out episodes per policy (0: reuse μ's).
+    :param select_by: best-iteration criterion.
+    :param maps: maps of the episodes (None: μ_E's).
+    :param max_steps: episode limit (None: the collection's).
+    :param exploration_rate: ε-greedy (0.05: 95 % greedy).
+    :param n_sweeps: offline Q-learning sweeps (tabular).
+    :param min_visits: entries with fewer visits are SGD-filled (tabular).
+    :param dqn_gradient_steps: offline gradient steps (dqn).
+    :param seed: base seed of learners and μ episodes.
+    :param eval_seed: first held-out evaluation seed.
+    :param resume: continue the run in ``out``.
+    :param workers: processes running the μ episodes.
+    """
+
+    expert: Path = DEFAULT_EXPERT
+    data: Path = DEFAULT_DATA
+    out: Path = DEFAULT_IRL
+    method: str = _LOOP.method
+    learner: str = "tabular"
+    failure: str | None = None
+    max_iterations: int = _LOOP.max_iterations
+    epsilon: float = _LOOP.epsilon
+    episodes: int = _LOOP.n_episodes
+    eval_episodes: int = _LOOP.n_eval_episodes
+    # Survival on held-out seeds is the paper's measure of SLAM-safe behaviour; the generic loop
+    # defaults to the distance to μ_E, which needs no notion of failure.
+    select_by: str = "mean_length"
+    maps: tuple[str, ...] | None = None
+    max_steps: int | None = None
+    exploration_rate: float = 0.05
+    n_sweeps: int = 300
+    min_visits: int = 5
+    dqn_gradient_steps: int = 10_000
+    seed: int = _LOOP.seed
+    eval_seed: int = _LOOP.eval_seed
+    resume: bool = False
+    workers: int = 1
 
 
 class MultiMapEstimator:
@@ -52,11 +115,8 @@ class MultiMapEstimator:
 
     def __call__(self, model: Any, n_episodes: int, seed: int) -> Any:
         """Estimate μ of ``model``: episode ``e`` is reset with ``seed + e``, as :func:`feature_expectations` does."""
-        from sb3_slamirl.episodes import spread
-        from sb3_slamirl.irl import FeatureExpectations
-
         episodes = spread(self.maps, n_episodes, seed)
-        return FeatureExpectations.concatenate(self.pool.expectations(model, self.config, episodes, self.gamma))
+        return FeatureExpectations.concatenate(pool_expectations(self.pool, model, self.config, episodes, self.gamma))
 
 
 def table2(weights: Any) -> list[dict[str, Any]]:
@@ -83,113 +143,67 @@ def table2_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + f"\n\ncosine(learnt, paper) = {cosine:.3f}\n"
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``slamirl irl``."""
-    parser.add_argument("--expert", type=Path, default=DEFAULT_EXPERT, help="slamirl expert's output folder")
-    parser.add_argument("--data", type=Path, default=DEFAULT_DATA, help="slamirl collect's folder (or its dataset)")
-    parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help="output folder")
-    parser.add_argument("--method", choices=("max_margin", "projection"), default="max_margin", help="weight step")
-    parser.add_argument("--learner", choices=("tabular", "dqn"), default="tabular", help="inner RL learner")
-    parser.add_argument(
-        "--failure",
-        choices=("absorbing", "terminal"),
-        default=None,
-        help="failure model of the learners and of every mu (default: the expert's, as slamirl expert --failure)",
-    )
-    parser.add_argument("--max-iterations", type=int, default=15, help="most policies learnt after the random one")
-    parser.add_argument("--epsilon", type=float, default=0.05, help="epsilon of Algorithm 1's stop tests")
-    parser.add_argument("--episodes", type=int, default=20, help="episodes per mu estimate (the paper: 20)")
-    parser.add_argument("--eval-episodes", type=int, default=20, help="held-out episodes per policy (0: reuse mu's)")
-    parser.add_argument(
-        "--select-by", choices=("mean_length", "mu_distance"), default="mean_length", help="best-iteration criterion"
-    )
-    parser.add_argument("--maps", nargs="+", default=None, help="maps of the episodes (default: mu_E's)")
-    parser.add_argument("--max-steps", type=int, default=None, help="episode limit (default: the collection's)")
-    parser.add_argument("--exploration-rate", type=float, default=0.05, help="epsilon-greedy (0.05: 95%% greedy)")
-    parser.add_argument("--n-sweeps", type=int, default=300, help="offline Q-learning sweeps (tabular)")
-    parser.add_argument("--min-visits", type=int, default=5, help="entries with fewer visits are SGD-filled (tabular)")
-    parser.add_argument("--dqn-gradient-steps", type=int, default=10_000, help="offline gradient steps (dqn)")
-    parser.add_argument("--seed", type=int, default=0, help="base seed of learners and mu episodes")
-    parser.add_argument("--eval-seed", type=int, default=1_000_000, help="first held-out evaluation seed")
-    parser.add_argument("--resume", action="store_true", help="continue the run in --out")
-    parser.add_argument("--workers", type=int, default=1, help="processes running the mu episodes")
+def run_irl(config: IRLRunConfig) -> Any:
+    """Run Algorithm 1 from the expert's artefacts and write Table 2 and the summary (``slamirl irl``).
 
-
-def expert_failure_model(expert_dir: Path, expert: dict[str, Any]) -> str:
-    """The failure model ``slamirl expert`` learnt with: ``mu_expert.json``'s, else ``offline_report.json``'s.
-
-    Folders written before ``mu_expert.json`` recorded it fall back to ``offline_report.json``
-    (the tabular expert), and to ``absorbing``, ``slamirl expert``'s default, when neither says.
+    :param config: the settings.
+    :return: the loop's :class:`~sb3_slamirl.irl.IRLResult`; its ``best`` is None when no policy was
+        learnt (the random policy already matched μ_E), and then no table is written.
     """
-    if "failure" in expert:
-        return str(expert["failure"])
-    report = expert_dir / "offline_report.json"
-    if report.is_file():
-        return str(read_json(report, "expert offline report").get("failure", "absorbing"))
-    return "absorbing"
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl irl``."""
     from rich.console import Console
     from rich.table import Table
 
     from sb3_slamirl.data import load_transitions
-    from sb3_slamirl.data.collect import collection_config
-    from sb3_slamirl.expert import ABSORBING_FAILURE_FEATURES, make_env, resolve_dataset
-    from sb3_slamirl.irl import IRLConfig, MaxMarginIRL, OfflineDQNLearner, OfflineTabularLearner, absorbing_tail
 
     console = Console()
     start = time.perf_counter()
-    expert = read_json(args.expert / "mu_expert.json", "expert feature expectations (run slamirl expert)")
+    out = Path(config.out)
+    expert = read_json(Path(config.expert) / "mu_expert.json", "expert feature expectations (run slamirl expert)")
     mu_expert, gamma = np.asarray(expert["mu"], dtype=np.float64), float(expert["gamma"])
-    expert_failure = expert_failure_model(args.expert, expert)
-    failure = args.failure or expert_failure
+    expert_failure = expert_failure_model(config.expert, expert)
+    failure = config.failure or expert_failure
     if failure != expert_failure:
         console.print(f"[yellow]expert learnt with {expert_failure} failure, IRL learners with {failure}[/yellow]")
     absorbing = tuple(float(x) for x in ABSORBING_FAILURE_FEATURES) if failure == "absorbing" else None
     if absorbing is not None:
         # mu_expert.json holds the variable-horizon sums; each failed episode gains the absorbing tail
         mu_expert = mu_expert + absorbing_tail(expert["lengths"], expert["terminated"], gamma, absorbing).mean(axis=0)
-    dataset_dir = resolve_dataset(args.data)
+    dataset_dir = resolve_dataset(config.data)
     data = load_transitions(dataset_dir)
     env_config = collection_config(dataset_dir)
-    if args.max_steps is not None:
-        env_config = {**env_config, "max_steps": args.max_steps}
-    maps = args.maps or list(dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
+    if config.max_steps is not None:
+        env_config = {**env_config, "max_steps": config.max_steps}
+    maps = list(config.maps or dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
     console.print(
         f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}, {failure} failure); {len(data)} transitions; "
         f"maps {', '.join(maps)}"
     )
-
-    from sb3_slamirl.episodes import EpisodePool
-
-    env = make_env(env_config, maps[0])  # the learners' spaces; the episodes run in the pool's envs
-    pool = EpisodePool(args.workers)
+    env = make_env(maps[0], env_config)  # the learners' spaces; the episodes run in the pool's envs
+    pool = EpisodePool(config.workers, env_factory=make_env)
     try:
-        if args.learner == "tabular":
+        if config.learner == "tabular":
             learner: Any = OfflineTabularLearner(
                 env,
                 data,
                 gamma=gamma,
-                exploration_rate=args.exploration_rate,
-                learn_kwargs={"n_sweeps": args.n_sweeps, "min_visits": args.min_visits},
+                exploration_rate=config.exploration_rate,
+                learn_kwargs={"n_sweeps": config.n_sweeps, "min_visits": config.min_visits},
                 absorbing_features=absorbing,
             )
         else:
             learner = OfflineDQNLearner(
-                env, data, gamma, args.dqn_gradient_steps, args.exploration_rate, absorbing_features=absorbing
+                env, data, gamma, config.dqn_gradient_steps, config.exploration_rate, absorbing_features=absorbing
             )
-        config = IRLConfig(
+        loop_config = IRLConfig(
             gamma=gamma,
-            n_episodes=args.episodes,
-            epsilon=args.epsilon,
-            max_iterations=args.max_iterations,
-            method=args.method,
-            n_eval_episodes=args.eval_episodes,
-            seed=args.seed,
-            eval_seed=args.eval_seed,
-            select_by=args.select_by,
+            n_episodes=config.episodes,
+            epsilon=config.epsilon,
+            max_iterations=config.max_iterations,
+            method=config.method,
+            n_eval_episodes=config.eval_episodes,
+            seed=config.seed,
+            eval_seed=config.eval_seed,
+            select_by=config.select_by,
             absorbing_features=absorbing,
         )
 
@@ -204,9 +218,9 @@ def run(args: argparse.Namespace) -> int:
             )
 
         estimator = MultiMapEstimator(pool, env_config, maps, gamma)
-        irl = MaxMarginIRL(learner, env, mu_expert, config, run_dir=args.out, on_iteration=show, estimator=estimator)
+        irl = MaxMarginIRL(learner, env, mu_expert, loop_config, run_dir=out, on_iteration=show, estimator=estimator)
         with console.status("IRL running (learning, then measuring mu with the tracker in the loop)"):
-            result = irl.run(resume=args.resume)
+            result = irl.run(resume=config.resume)
     finally:
         pool.close()
         env.close()
@@ -215,9 +229,9 @@ def run(args: argparse.Namespace) -> int:
     console.print(f"stopped: {result.stop_reason} after {result.n_iterations} iterations, {seconds:.0f} s")
     if result.best is None:
         console.print("[red]no policy was learnt: the random policy already matches mu_E[/red]")
-        return 1
+        return result
     rows = table2(result.best.weights)
-    table = Table(title=f"Table 2: weights of iteration {result.best.iteration} (best by {args.select_by})")
+    table = Table(title=f"Table 2: weights of iteration {result.best.iteration} (best by {config.select_by})")
     table.add_column("")
     for row in rows:
         table.add_column(row["feature"], justify="right")
@@ -226,29 +240,29 @@ def run(args: argparse.Namespace) -> int:
     console.print(table)
     markdown = table2_markdown(rows)
     write_json(
-        args.out / "table2.json",
-        {"iteration": result.best.iteration, "select_by": args.select_by, "failure": failure, "rows": rows},
+        out / "table2.json",
+        {"iteration": result.best.iteration, "select_by": config.select_by, "failure": failure, "rows": rows},
     )
-    with atomic_path(args.out / "table2.md") as tmp:
+    with atomic_path(out / "table2.md") as tmp:
         tmp.write_text(markdown)
     write_json(
-        args.out / "summary.json",
+        out / "summary.json",
         {
             "stop_reason": result.stop_reason,
             "iterations": result.n_iterations,
             "wall_seconds": seconds,
             "best_iteration": result.best.iteration,
-            "best_model": str(args.out / result.best.model_path),
+            "best_model": str(out / result.best.model_path),
             "best_weights": result.best.weights,
             "best_evaluation": result.best.evaluation,
             "final_weights": result.final_weights,
             "final_margin": result.final_margin,
-            "method": args.method,
-            "learner": args.learner,
+            "method": config.method,
+            "learner": config.learner,
             "failure": failure,
             "mu_expert": mu_expert,
         },
     )
     console.print(markdown.splitlines()[-1])
-    console.print(f"-> {args.out}")
-    return 0
+    console.print(f"-> {out}")
+    return result

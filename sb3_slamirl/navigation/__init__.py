@@ -13,7 +13,7 @@ from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, WaypointFo
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 from sb3_slamirl.navigation.planners import Decision, RegularPlanner, SlamSafePlanner
 from sb3_slamirl.navigation.run import NavigationResult, navigate
-from sb3_slamirl.navigation.threshold import ThresholdChoice, choose_threshold
+from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
 
 __all__ = [
     "ActionTable",

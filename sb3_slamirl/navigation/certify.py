@@ -12,8 +12,6 @@ resumes where it stopped; the table goes to ``OUT/certification.md`` and ``OUT/c
 
 from __future__ import annotations
 
-import argparse
-import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -21,11 +19,11 @@ from typing import Any
 import numpy as np
 from scipy.stats import binomtest
 
+from sb3_slamirl.envs import PAPER_MAPS
 from sb3_slamirl.io import atomic_path, read_json, readable, write_json
 
 CERTIFY_PLANNERS = ("oracle", "regular")
 """Planners whose runs certify a map: the upper bound and the path follower the SLAM-safe planners build on."""
-DEFAULT_MAPS = ("map1", "map2", "map3", "map4")
 DEFAULT_OUT = Path("logs/certify")
 
 
@@ -99,7 +97,7 @@ def certification_run(
 
 
 def certify(
-    maps: list[str],
+    maps: list[str] | tuple[str, ...] = PAPER_MAPS,
     runs: int = 10,
     planners: tuple[str, ...] = CERTIFY_PLANNERS,
     out: str | Path = DEFAULT_OUT,
@@ -154,47 +152,3 @@ def certify(
     with atomic_path(out / "certification.md") as tmp:
         tmp.write_text(certification_markdown(rows))
     return rows
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``slamirl certify``.
-
-    :param parser: the subcommand's parser.
-    """
-    parser.add_argument("--maps", nargs="+", default=list(DEFAULT_MAPS), help="map names or .json/.py map files")
-    parser.add_argument("--planners", nargs="+", default=list(CERTIFY_PLANNERS), help="oracle and/or regular")
-    parser.add_argument("--runs", type=int, default=10, help="runs per map and planner")
-    parser.add_argument("--seed", type=int, default=0, help="first run's seed (start jitter, actuation noise)")
-    parser.add_argument("--workers", type=int, default=2, help="processes running the runs")
-    parser.add_argument("--actuation-noise", type=float, default=0.05, help="the env's actuation noise σ")
-    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
-    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
-    parser.add_argument("--out", default=str(DEFAULT_OUT), help="output folder (runs are reused from it)")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl certify``; exit status 0 when the runs completed, 2 on bad input.
-
-    :param args: parsed arguments.
-    """
-    import sys
-
-    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
-    start = time.perf_counter()
-    try:
-        rows = certify(
-            args.maps,
-            runs=args.runs,
-            planners=tuple(args.planners),
-            out=args.out,
-            seed=args.seed,
-            workers=args.workers,
-            env_kwargs=env_kwargs,
-            actuation_noise=args.actuation_noise,
-        )
-    except (ValueError, FileNotFoundError) as err:
-        print(f"slamirl certify: error: {err}", file=sys.stderr)
-        return 2
-    print(certification_markdown(rows))
-    print(f"written to {Path(args.out) / 'certification.md'} in {time.perf_counter() - start:.0f} s")
-    return 0

@@ -18,35 +18,26 @@ env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground 
 
 from __future__ import annotations
 
-import argparse
 import math
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
-import sb3_slamirl
+from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, collection_config, load_model, load_threshold
+from sb3_slamirl.envs import load_map_spec, make_env
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
-from sb3_slamirl.navigation.threshold import ThresholdChoice, choose_threshold
 
 PLANNERS = ("regular", "rl", "irl", "oracle")
-LEARNT_PLANNERS = ("rl", "irl")
-"""Planners gated by a learnt model's Q."""
+"""Every planner; :data:`~sb3_slamirl.artifacts.LEARNT_PLANNERS` are those gated by a learnt model's Q."""
 START_JITTER = (0.3, 10.0)
 """(metres, degrees): run ``k`` starts from the named start moved by up to this much in x, y and heading,
 drawn from its seed."""
 POSE_SOURCES = ("odometry", "tracker")
-DEFAULT_EXPERT_MODEL = Path("logs/expert/expert.zip")
-"""Where ``slamirl expert`` writes the expert, the ``rl`` planner's model."""
-DEFAULT_IRL_SUMMARY = Path("logs/irl/summary.json")
-"""Where ``slamirl irl`` names its best iteration's model (``best_model``), the ``irl`` planner's model."""
-DEFAULT_DATA = Path("logs/data/random")
-"""``slamirl collect``'s folder: the training transitions the threshold is chosen on, and the env settings."""
-ENV_SETTINGS = ("width", "height", "frames_per_step")
+CAMERA_SETTINGS = ("width", "height", "frames_per_step")
 """Env settings taken from the collection's ``config.json``, so that Q meets the ΔFOV statistics it was learnt on."""
 
 
@@ -100,85 +91,13 @@ class NavigationResult:
         return asdict(self)
 
 
-def default_model_path(planner: str) -> Path:
-    """The model ``slamirl expert`` (``rl``) or ``slamirl irl`` (``irl``, its best iteration) wrote.
-
-    :param planner: ``rl`` or ``irl``.
-    :raises FileNotFoundError: naming the command that writes the missing artefact.
-    """
-    from sb3_slamirl.io import read_json
-
-    if planner == "rl":
-        if not DEFAULT_EXPERT_MODEL.is_file():
-            raise FileNotFoundError(f"the expert model {DEFAULT_EXPERT_MODEL} is missing; run `slamirl expert`")
-        return DEFAULT_EXPERT_MODEL
-    if not DEFAULT_IRL_SUMMARY.is_file():
-        raise FileNotFoundError(f"the IRL summary {DEFAULT_IRL_SUMMARY} is missing; run `slamirl irl`")
-    best = read_json(DEFAULT_IRL_SUMMARY, "IRL summary").get("best_model")
-    if not best or not Path(best).is_file():
-        raise FileNotFoundError(f"{DEFAULT_IRL_SUMMARY} names no existing best model ({best!r}); run `slamirl irl`")
-    return Path(best)
-
-
-def load_model(planner: str, path: str | Path | None = None) -> Any:
-    """Load the TabularQ of a SLAM-safe planner.
-
-    :param planner: ``rl`` (the expert) or ``irl``.
-    :param path: the model file; None uses :func:`default_model_path`.
-    :raises FileNotFoundError: naming the command that writes the model.
-    """
-    from sb3_slamirl.policies import TabularQ
-
-    path = Path(path) if path is not None else default_model_path(planner)
-    if not path.is_file() and not path.with_suffix(".zip").is_file():
-        maker = "slamirl expert" if planner == "rl" else "slamirl irl"
-        raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{maker}` to write it")
-    return TabularQ.load(path)
-
-
-def threshold_from_transitions(model: Any, dataset: Any, discretizer: Any) -> ThresholdChoice:
-    """Choose the safety threshold on the transitions ``model`` was trained on.
-
-    :param model: a model with ``q_values`` over tabular states.
-    :param dataset: a :class:`sb3_slamirl.data.dataset.TransitionDataset` (``observations``,
-        ``actions``, ``terminations``).
-    :param discretizer: the Table 1 discretiser.
-    """
-    states = np.array([discretizer.state(obs) for obs in dataset.observations], dtype=np.int64)
-    columns = np.array([discretizer.action(int(a)) for a in dataset.actions], dtype=np.int64)
-    q = np.asarray(model.q_values(states), dtype=float)[np.arange(len(states)), columns]
-    return choose_threshold(q, np.asarray(dataset.terminations, dtype=bool))
-
-
-def load_threshold(model: Any, discretizer: Any, data_dir: str | Path | None = None) -> ThresholdChoice:
-    """Read the training transitions and choose the threshold on them.
-
-    :param model: the planner's model.
-    :param discretizer: the Table 1 discretiser.
-    :param data_dir: ``slamirl collect``'s folder (or its dataset); None uses :data:`DEFAULT_DATA`.
-    :raises FileNotFoundError: naming the command that writes the dataset.
-    """
-    from sb3_slamirl.data.dataset import load_transitions
-    from sb3_slamirl.expert import resolve_dataset
-
-    path = resolve_dataset(data_dir if data_dir is not None else DEFAULT_DATA)
-    if not path.exists():
-        raise FileNotFoundError(
-            f"training transitions {path} are missing (the threshold is chosen on them); run `slamirl collect`, "
-            "or pass a threshold"
-        )
-    return threshold_from_transitions(model, load_transitions(path), discretizer)
-
-
 def collection_env_settings(data_dir: str | Path | None = None) -> dict[str, Any]:
-    """The :data:`ENV_SETTINGS` of the collection the models were learnt from ({} when it has none).
+    """The :data:`CAMERA_SETTINGS` of the collection the models were learnt from ({} when it has none).
 
     :param data_dir: ``slamirl collect``'s folder; None uses :data:`DEFAULT_DATA`.
     """
-    from sb3_slamirl.data.collect import collection_config
-
     config = collection_config(data_dir if data_dir is not None else DEFAULT_DATA)
-    return {k: v for k, v in config.items() if k in ENV_SETTINGS}
+    return {k: v for k, v in config.items() if k in CAMERA_SETTINGS}
 
 
 def navigate(
@@ -205,7 +124,8 @@ def navigate(
         ``.json`` / ``.py`` map file (:func:`sb3_slamirl.envs.maps.load_map_spec`).
     :param planner: ``regular``, ``rl``, ``irl`` or ``oracle``.
     :param seed: the env's reset seed (start jitter and actuation noise).
-    :param model: the SLAM-safe planner's model or a path to it; None loads :func:`default_model_path`.
+    :param model: the SLAM-safe planner's model or a path to it; None loads
+        :func:`sb3_slamirl.artifacts.default_model_path`.
     :param threshold: the Q threshold; None chooses it on the training transitions.
     :param data_dir: ``slamirl collect``'s folder: the transitions the threshold is chosen on and the
         env settings (image size, frames per step) the models were learnt with; None uses :data:`DEFAULT_DATA`.
@@ -224,8 +144,6 @@ def navigate(
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
     """
-    from sb3_slamirl.envs.maps import load_map_spec
-
     if planner not in PLANNERS:
         raise ValueError(f"unknown planner {planner!r}; valid choices: {list(PLANNERS)}")
     if pose_source not in POSE_SOURCES:
@@ -254,7 +172,8 @@ def navigate(
         "start_jitter": start_jitter,
         **(env_kwargs or {}),
     }
-    env = gym.make(sb3_slamirl.ENV_ID, map_spec=spec, start=start, recorder=recorder, **kwargs)
+    # navigation's env has always had the env's own render_mode default: keep it
+    env = make_env(spec, start=start, recorder=recorder, render_mode="rgb_array", **kwargs)
     try:
         unwrapped = env.unwrapped
         actions = ActionTable.from_env(unwrapped)
@@ -358,107 +277,3 @@ def navigate(
         n_simulations=int(getattr(nav, "n_simulations", 0)),
         decision_time_s=decision_time,
     )
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Arguments of ``slamirl navigate``.
-
-    :param parser: the subcommand's parser.
-    """
-    parser.add_argument("--map", default="map1", help="map1 to map4, another built-in map, or a .json/.py map file")
-    parser.add_argument("--planner", default="regular", help=f"one of {', '.join(PLANNERS)}")
-    parser.add_argument("--seed", type=int, default=0, help="reset seed of the env (start jitter, actuation noise)")
-    parser.add_argument("--runs", type=int, default=1, help="runs with seeds --seed, --seed + 1, ...; prints runs/min")
-    parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
-    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --data")
-    parser.add_argument("--data", default=None, help=f"slamirl collect's folder (default: {DEFAULT_DATA})")
-    parser.add_argument("--goal", default="G", help="named goal of the map")
-    parser.add_argument("--goal-radius", type=float, default=0.5, help="success radius, metres")
-    parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
-    parser.add_argument("--pose", default="odometry", choices=POSE_SOURCES, help="what the robot drives on")
-    parser.add_argument("--actuation-noise", type=float, default=0.05, help="the env's actuation noise σ")
-    parser.add_argument(
-        "--start-jitter",
-        type=float,
-        nargs=2,
-        default=START_JITTER,
-        metavar=("METRES", "DEGREES"),
-        help="the start moves by up to this much, drawn from the seed (0 0: exactly at the named start)",
-    )
-    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
-    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
-    parser.add_argument(
-        "--record", default=None, help="write a rerun recording (.rrd) and a top-down PNG (per seed with --runs)"
-    )
-    parser.add_argument("--json", default=None, help="also write the result as JSON here")
-
-
-def run(args: argparse.Namespace) -> int:
-    """Run ``slamirl navigate``; exit status 0 for completed runs (successful or not), 2 on bad input.
-
-    :param args: parsed arguments.
-    """
-    from sb3_slamirl.io import write_json
-    from sb3_slamirl.navigation.path import UnreachableGoalError
-
-    if args.runs < 1:
-        print(f"slamirl navigate: error: --runs must be at least 1, got {args.runs}")
-        return 2
-    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
-    results = []
-    start = time.perf_counter()
-    try:
-        model, threshold = args.model, args.threshold
-        if args.planner in LEARNT_PLANNERS:
-            # Once for all runs: loading the model and choosing the threshold cost more than a decision.
-            from sb3_slamirl.envs.tabular import TableOneDiscretizer
-
-            model = load_model(args.planner, model)
-            if threshold is None:
-                choice = load_threshold(model, TableOneDiscretizer(), args.data)
-                threshold = choice.threshold
-                print(
-                    f"threshold {choice.threshold:.3f} on {choice.n_transitions} training transitions: "
-                    f"TPR {choice.tpr:.2f}, FPR {choice.fpr:.2f}, Youden's J {choice.youden_j:.2f}"
-                )
-        for seed in range(args.seed, args.seed + args.runs):
-            record = args.record
-            if record is not None and args.runs > 1:
-                record = Path(record).with_name(f"{Path(record).stem}_seed{seed}{Path(record).suffix}")
-            result = navigate(
-                args.map,
-                args.planner,
-                seed,
-                model=model,
-                threshold=threshold,
-                data_dir=args.data,
-                goal=args.goal,
-                goal_radius=args.goal_radius,
-                max_steps=args.max_steps,
-                pose_source=args.pose,
-                actuation_noise=args.actuation_noise,
-                record=record,
-                env_kwargs=env_kwargs,
-                start_jitter=tuple(args.start_jitter),
-            )
-            results.append(result)
-            shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
-            print(
-                f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
-                f"({result.reason}) after {result.steps} steps, {result.final_distance_m:.2f} m from the goal; "
-                f"{result.n_unsafe} unsafe actions refused, {result.n_replans} replans{shown}, "
-                f"{result.wall_time_s:.1f} s",
-                flush=True,
-            )
-    except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
-        print(f"slamirl navigate: error: {err}")
-        return 2
-    if args.runs > 1:
-        minutes = (time.perf_counter() - start) / 60.0
-        print(
-            f"{sum(r.success for r in results)}/{len(results)} runs succeeded; "
-            f"{len(results) / minutes:.1f} navigation runs per minute"
-        )
-    if args.json:
-        write_json(args.json, [r.to_dict() for r in results] if args.runs > 1 else results[0].to_dict())
-    return 0

@@ -1,0 +1,155 @@
+"""The artefacts the stages share: default folders, datasets, collection settings, models and thresholds.
+
+Every stage reads what an earlier one wrote through this module, never through the earlier stage's
+own module, so the stages import one way (``docs/architecture.md``):
+
+- :data:`DEFAULT_DATA`, :data:`DEFAULT_EXPERT`, :data:`DEFAULT_IRL`, :data:`DEFAULT_EVALUATE`: where
+  each ``slamirl`` command writes by default;
+- :func:`resolve_dataset`, :func:`collection_config`: a collection's Minari dataset and ``config.json``;
+- :func:`collection_env`: the env those settings describe (through :func:`sb3_slamirl.envs.make_env`,
+  the one env constructor);
+- :func:`default_model_path`, :func:`load_model`: the expert's or the IRL agent's ``TabularQ``;
+- :func:`threshold_from_transitions`, :func:`load_threshold`: the SLAM-safety threshold on its Q;
+- :func:`expert_failure_model`: the failure model the expert was learnt with.
+
+A missing artefact raises ``FileNotFoundError`` naming the command that writes it.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from sb3_slamirl.envs import ActiveSlamEnv, make_env
+from sb3_slamirl.io import read_json
+from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
+
+DEFAULT_DATA = Path("logs/data/random")
+"""``slamirl collect``'s folder: ``config.json``, ``chunks/``, ``dataset/`` (Minari) and ``summary.json``."""
+DEFAULT_EXPERT = Path("logs/expert")
+"""``slamirl expert``'s folder: ``expert.zip``, ``mu_expert.json``, ``offline_report.json``."""
+DEFAULT_IRL = Path("logs/irl")
+"""``slamirl irl``'s folder: ``checkpoint.json``, ``iteration_*/model.zip``, ``table2.*``, ``summary.json``."""
+DEFAULT_EVALUATE = Path("logs/evaluate")
+"""``slamirl evaluate``'s folder: ``survival.json``, ``survival.md``, ``fig3_steps_to_failure.png``."""
+
+LEARNT_PLANNERS = ("rl", "irl")
+"""Planners gated by a learnt model's Q: ``rl`` the expert's, ``irl`` the IRL agent's."""
+
+
+def resolve_dataset(path: str | os.PathLike) -> Path:
+    """The Minari dataset folder: ``path`` itself or ``path/dataset`` (a ``slamirl collect`` folder).
+
+    :param path: either folder.
+    """
+    path = Path(path)
+    return path / "dataset" if (path / "dataset").is_dir() else path
+
+
+def collection_config(path: str | os.PathLike) -> dict[str, Any]:
+    """The settings in a collection's ``config.json``, or {} when it has none.
+
+    :param path: ``slamirl collect``'s folder, or the ``dataset`` folder inside it.
+    """
+    path = Path(path)
+    config = (path.parent if path.name == "dataset" else path) / "config.json"
+    return read_json(config, "collection config") if config.is_file() else {}
+
+
+def collection_env(data_dir: str | os.PathLike, map_name: str, **overrides: Any) -> ActiveSlamEnv:
+    """An env with the settings the collection in ``data_dir`` was recorded with.
+
+    :param data_dir: ``slamirl collect``'s folder (or its dataset).
+    :param map_name: the map.
+    :param overrides: further ``ActiveSlamEnv`` keyword arguments.
+    """
+    return make_env(map_name, collection_config(data_dir), **overrides)
+
+
+def default_model_path(planner: str) -> Path:
+    """The model ``slamirl expert`` (``rl``) or ``slamirl irl`` (``irl``, its best iteration) wrote.
+
+    :param planner: ``rl`` or ``irl``.
+    :raises FileNotFoundError: naming the command that writes the missing artefact.
+    """
+    if planner == "rl":
+        model = DEFAULT_EXPERT / "expert.zip"
+        if not model.is_file():
+            raise FileNotFoundError(f"the expert model {model} is missing; run `slamirl expert`")
+        return model
+    summary = DEFAULT_IRL / "summary.json"
+    if not summary.is_file():
+        raise FileNotFoundError(f"the IRL summary {summary} is missing; run `slamirl irl`")
+    best = read_json(summary, "IRL summary").get("best_model")
+    if not best or not Path(best).is_file():
+        raise FileNotFoundError(f"{summary} names no existing best model ({best!r}); run `slamirl irl`")
+    return Path(best)
+
+
+def load_model(planner: str, path: str | os.PathLike | None = None) -> Any:
+    """Load the ``TabularQ`` of a learnt agent: the expert (``rl``) or the IRL agent (``irl``).
+
+    :param planner: ``rl`` or ``irl``.
+    :param path: the model file; None uses :func:`default_model_path`.
+    :raises FileNotFoundError: naming the command that writes the model.
+    """
+    from sb3_slamirl.policies import TabularQ  # torch loads only when a model is
+
+    path = Path(path) if path is not None else default_model_path(planner)
+    if not path.is_file() and not path.with_suffix(".zip").is_file():
+        maker = "slamirl expert" if planner == "rl" else "slamirl irl"
+        raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{maker}` to write it")
+    return TabularQ.load(path)
+
+
+def threshold_from_transitions(model: Any, dataset: Any, discretizer: Any) -> ThresholdChoice:
+    """Choose the safety threshold on the transitions ``model`` was trained on.
+
+    :param model: a model with ``q_values`` over tabular states.
+    :param dataset: a :class:`sb3_slamirl.data.TransitionDataset` (``observations``, ``actions``,
+        ``terminations``).
+    :param discretizer: the Table 1 discretiser.
+    """
+    states = np.array([discretizer.state(obs) for obs in dataset.observations], dtype=np.int64)
+    columns = np.array([discretizer.action(int(a)) for a in dataset.actions], dtype=np.int64)
+    q = np.asarray(model.q_values(states), dtype=float)[np.arange(len(states)), columns]
+    return choose_threshold(q, np.asarray(dataset.terminations, dtype=bool))
+
+
+def load_threshold(model: Any, discretizer: Any, data_dir: str | os.PathLike | None = None) -> ThresholdChoice:
+    """Read the training transitions and choose the threshold on them.
+
+    :param model: the planner's model.
+    :param discretizer: the Table 1 discretiser.
+    :param data_dir: ``slamirl collect``'s folder (or its dataset); None uses :data:`DEFAULT_DATA`.
+    :raises FileNotFoundError: naming the command that writes the dataset.
+    """
+    from sb3_slamirl.data import load_transitions
+
+    path = resolve_dataset(data_dir if data_dir is not None else DEFAULT_DATA)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"training transitions {path} are missing (the threshold is chosen on them); run `slamirl collect`, "
+            "or pass a threshold"
+        )
+    return threshold_from_transitions(model, load_transitions(path), discretizer)
+
+
+def expert_failure_model(expert_dir: str | os.PathLike, expert: dict[str, Any]) -> str:
+    """The failure model ``slamirl expert`` learnt with: ``mu_expert.json``'s, else ``offline_report.json``'s.
+
+    Folders written before ``mu_expert.json`` recorded it fall back to ``offline_report.json``
+    (the tabular expert), and to ``absorbing``, ``slamirl expert``'s default, when neither says.
+
+    :param expert_dir: ``slamirl expert``'s folder.
+    :param expert: its ``mu_expert.json``.
+    """
+    if "failure" in expert:
+        return str(expert["failure"])
+    report = Path(expert_dir) / "offline_report.json"
+    if report.is_file():
+        return str(read_json(report, "expert offline report").get("failure", "absorbing"))
+    return "absorbing"

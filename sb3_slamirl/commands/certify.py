@@ -1,0 +1,58 @@
+"""``slamirl certify``: the flags of :func:`sb3_slamirl.navigation.certify.certify`."""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import sys
+import time
+from pathlib import Path
+
+from sb3_slamirl.navigation.certify import certification_markdown, certify
+
+_DEFAULTS = {name: p.default for name, p in inspect.signature(certify).parameters.items()}  # written once, there
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``slamirl certify``.
+
+    :param parser: the subcommand's parser.
+    """
+    d = _DEFAULTS
+    parser.add_argument("--maps", nargs="+", default=list(d["maps"]), help="map names or .json/.py map files")
+    parser.add_argument("--planners", nargs="+", default=list(d["planners"]), help="oracle and/or regular")
+    parser.add_argument("--runs", type=int, default=d["runs"], help="runs per map and planner")
+    parser.add_argument("--seed", type=int, default=d["seed"], help="first run's seed (start jitter, actuation noise)")
+    parser.add_argument("--workers", type=int, default=d["workers"], help="processes running the runs")
+    parser.add_argument(
+        "--actuation-noise", type=float, default=d["actuation_noise"], help="the env's actuation noise σ"
+    )
+    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
+    parser.add_argument("--out", default=str(d["out"]), help="output folder (runs are reused from it)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl certify``; exit status 0 when the runs completed, 2 on bad input.
+
+    :param args: parsed arguments.
+    """
+    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
+    start = time.perf_counter()
+    try:
+        rows = certify(
+            args.maps,
+            runs=args.runs,
+            planners=tuple(args.planners),
+            out=args.out,
+            seed=args.seed,
+            workers=args.workers,
+            env_kwargs=env_kwargs,
+            actuation_noise=args.actuation_noise,
+        )
+    except (ValueError, FileNotFoundError) as err:
+        print(f"slamirl certify: error: {err}", file=sys.stderr)
+        return 2
+    print(certification_markdown(rows))
+    print(f"written to {Path(args.out) / 'certification.md'} in {time.perf_counter() - start:.0f} s")
+    return 0

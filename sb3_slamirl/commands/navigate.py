@@ -1,0 +1,120 @@
+"""``slamirl navigate``: the flags of :func:`sb3_slamirl.navigation.run.navigate`, for one run or several."""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import time
+from pathlib import Path
+
+from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, load_model, load_threshold
+from sb3_slamirl.envs import TableOneDiscretizer
+from sb3_slamirl.io import write_json
+from sb3_slamirl.navigation.path import UnreachableGoalError
+from sb3_slamirl.navigation.run import PLANNERS, POSE_SOURCES, navigate
+
+_DEFAULTS = {name: p.default for name, p in inspect.signature(navigate).parameters.items()}  # written once, there
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Arguments of ``slamirl navigate``.
+
+    :param parser: the subcommand's parser.
+    """
+    d = _DEFAULTS
+    parser.add_argument("--map", default="map1", help="map1 to map4, another built-in map, or a .json/.py map file")
+    parser.add_argument("--planner", default=d["planner"], help=f"one of {', '.join(PLANNERS)}")
+    parser.add_argument(
+        "--seed", type=int, default=d["seed"], help="reset seed of the env (start jitter, actuation noise)"
+    )
+    parser.add_argument("--runs", type=int, default=1, help="runs with seeds --seed, --seed + 1, ...; prints runs/min")
+    parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
+    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --data")
+    parser.add_argument("--data", default=None, help=f"slamirl collect's folder (default: {DEFAULT_DATA})")
+    parser.add_argument("--goal", default=d["goal"], help="named goal of the map")
+    parser.add_argument("--goal-radius", type=float, default=d["goal_radius"], help="success radius, metres")
+    parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
+    parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")
+    parser.add_argument(
+        "--actuation-noise", type=float, default=d["actuation_noise"], help="the env's actuation noise σ"
+    )
+    parser.add_argument(
+        "--start-jitter",
+        type=float,
+        nargs=2,
+        default=d["start_jitter"],
+        metavar=("METRES", "DEGREES"),
+        help="the start moves by up to this much, drawn from the seed (0 0: exactly at the named start)",
+    )
+    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
+    parser.add_argument(
+        "--record", default=None, help="write a rerun recording (.rrd) and a top-down PNG (per seed with --runs)"
+    )
+    parser.add_argument("--json", default=None, help="also write the result as JSON here")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``slamirl navigate``; exit status 0 for completed runs (successful or not), 2 on bad input.
+
+    :param args: parsed arguments.
+    """
+    if args.runs < 1:
+        print(f"slamirl navigate: error: --runs must be at least 1, got {args.runs}")
+        return 2
+    env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
+    results = []
+    start = time.perf_counter()
+    try:
+        model, threshold = args.model, args.threshold
+        if args.planner in LEARNT_PLANNERS:
+            # Once for all runs: loading the model and choosing the threshold cost more than a decision.
+            model = load_model(args.planner, model)
+            if threshold is None:
+                choice = load_threshold(model, TableOneDiscretizer(), args.data)
+                threshold = choice.threshold
+                print(
+                    f"threshold {choice.threshold:.3f} on {choice.n_transitions} training transitions: "
+                    f"TPR {choice.tpr:.2f}, FPR {choice.fpr:.2f}, Youden's J {choice.youden_j:.2f}"
+                )
+        for seed in range(args.seed, args.seed + args.runs):
+            record = args.record
+            if record is not None and args.runs > 1:
+                record = Path(record).with_name(f"{Path(record).stem}_seed{seed}{Path(record).suffix}")
+            result = navigate(
+                args.map,
+                args.planner,
+                seed,
+                model=model,
+                threshold=threshold,
+                data_dir=args.data,
+                goal=args.goal,
+                goal_radius=args.goal_radius,
+                max_steps=args.max_steps,
+                pose_source=args.pose,
+                actuation_noise=args.actuation_noise,
+                record=record,
+                env_kwargs=env_kwargs,
+                start_jitter=tuple(args.start_jitter),
+            )
+            results.append(result)
+            shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
+            print(
+                f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
+                f"({result.reason}) after {result.steps} steps, {result.final_distance_m:.2f} m from the goal; "
+                f"{result.n_unsafe} unsafe actions refused, {result.n_replans} replans{shown}, "
+                f"{result.wall_time_s:.1f} s",
+                flush=True,
+            )
+    except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
+        print(f"slamirl navigate: error: {err}")
+        return 2
+    if args.runs > 1:
+        minutes = (time.perf_counter() - start) / 60.0
+        print(
+            f"{sum(r.success for r in results)}/{len(results)} runs succeeded; "
+            f"{len(results) / minutes:.1f} navigation runs per minute"
+        )
+    if args.json:
+        write_json(args.json, [r.to_dict() for r in results] if args.runs > 1 else results[0].to_dict())
+    return 0
