@@ -1,4 +1,4 @@
-"""Trajectory accuracy with evo: TUM export, Sim(3) alignment, ATE and RPE.
+"""Trajectory accuracy with evo: Sim(3) alignment, ATE and RPE.
 
 A monocular trajectory lives in its own frame and scale, so it is aligned to the ground truth with a similarity
 transform (Umeyama with scale, done by evo) before any error is measured.
@@ -6,15 +6,11 @@ transform (Umeyama with scale, done by evo) before any error is measured.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 from evo.core import metrics
 from evo.core.trajectory import PoseTrajectory3D
-from evo.tools import file_interface
-
-from sb3_slamirl.io import atomic_path
 
 
 def to_trajectory(timestamps: np.ndarray, poses_wc: np.ndarray) -> PoseTrajectory3D:
@@ -30,17 +26,6 @@ def to_trajectory(timestamps: np.ndarray, poses_wc: np.ndarray) -> PoseTrajector
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) != len(ts):
         raise ValueError(f"need (F,) timestamps and (F, 4, 4) poses, got {ts.shape} and {poses.shape}")
     return PoseTrajectory3D(timestamps=ts, poses_se3=list(poses))
-
-
-def write_tum(path: str | os.PathLike, timestamps: np.ndarray, poses_wc: np.ndarray) -> None:
-    """Write a trajectory in TUM format (``t x y z qx qy qz qw`` per line), atomically.
-
-    :param path: destination file.
-    :param timestamps: (F,) times.
-    :param poses_wc: (F, 4, 4) camera-to-world poses.
-    """
-    with atomic_path(path) as tmp:
-        file_interface.write_tum_trajectory_file(str(tmp), to_trajectory(timestamps, poses_wc))
 
 
 @dataclass
