@@ -16,13 +16,9 @@ import os
 import pathlib
 import sys
 import time
-import warnings
 import zipfile
-from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol, TypeVar
+from typing import Any, ClassVar, TypeVar
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from gymnasium import spaces
@@ -30,50 +26,13 @@ from stable_baselines3.common.base_class import BaseAlgorithm, maybe_make_env
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import safe_mean
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv
 
 from sb3_slamirl.io import atomic_path
+from sb3_slamirl.policies.discretized import Discretizer, find_discretizer, raw_spaces, wrap_tabular
+from sb3_slamirl.policies.offline import OfflineReport, fit_table, transition_fields
 from sb3_slamirl.policies.policies import TabularPolicy
 
 SelfTabularQ = TypeVar("SelfTabularQ", bound="TabularQ")
-
-
-class Discretizer(Protocol):
-    """What TabularQ needs from a discretiser (``sb3_slamirl.envs.tabular.TableOneDiscretizer`` is one)."""
-
-    def state(self, obs: np.ndarray) -> int:
-        """Table row of an env observation."""
-
-    def action(self, env_action: int) -> int:
-        """Table column of an env action."""
-
-    def env_actions(self, tabular_action: int) -> Any:
-        """The env actions a table column stands for (e.g. a left and a right turn of one size)."""
-
-
-@dataclass
-class OfflineReport:
-    """What :meth:`TabularQ.learn_offline` did.
-
-    :param n_transitions: transitions used.
-    :param n_sweeps: sweeps run (fewer than asked when the table converged first).
-    :param max_change: largest change of a table entry in the last sweep.
-    :param visits: ``(n_states, n_actions)`` number of transitions per entry.
-    :param filled: ``(n_states, n_actions)`` bool, entries set by the SGD fill.
-    :param seconds: wall time of the call.
-    """
-
-    n_transitions: int
-    n_sweeps: int
-    max_change: float
-    visits: np.ndarray
-    filled: np.ndarray
-    seconds: float
-
-    @property
-    def filled_entries(self) -> list[tuple[int, int]]:
-        """``(state, action)`` pairs set by the SGD fill."""
-        return [(int(s), int(a)) for s, a in np.argwhere(self.filled)]
 
 
 class TabularQ(BaseAlgorithm):
@@ -129,10 +88,10 @@ class TabularQ(BaseAlgorithm):
         env_observation_space = env_action_space = None
         if env is not None:
             env = maybe_make_env(env, verbose)
-            discretizer = discretizer if discretizer is not None else _find_discretizer(env)
+            discretizer = discretizer if discretizer is not None else find_discretizer(env)
             if discretizer is not None:
-                env_observation_space, env_action_space = _raw_spaces(env)
-                env = _wrap_tabular(env, discretizer)
+                env_observation_space, env_action_space = raw_spaces(env)
+                env = wrap_tabular(env, discretizer)
         super().__init__(
             policy,
             env,
@@ -415,7 +374,7 @@ class TabularQ(BaseAlgorithm):
             raise ValueError(f"n_sweeps and min_visits must be at least 1, got {n_sweeps} and {min_visits}")
         if not 0.0 < learning_rate <= 1.0:
             raise ValueError(f"learning_rate must be in (0, 1], got {learning_rate}")
-        fields = _transition_fields(dataset)
+        fields = transition_fields(dataset)
         obs, next_obs = np.asarray(fields["observations"]), np.asarray(fields["next_observations"])
         if obs.shape != next_obs.shape:
             raise ValueError(f"observations {obs.shape} and next_observations {next_obs.shape} differ in shape")
@@ -445,31 +404,23 @@ class TabularQ(BaseAlgorithm):
         q = self.q_table
         if reset:
             q[:] = 0.0
-        n_actions = q.shape[1]
-        cell = states * n_actions + actions
-        visits = np.bincount(cell, minlength=q.size).reshape(q.shape)
-        visited = visits.reshape(-1) > 0
-        reliable = visits >= min_visits
-        # A row with no reliable entry bootstraps from all its entries rather than from none.
-        bootstrap_mask = np.where(reliable.any(axis=1, keepdims=True), reliable, True)
-        base = step_rewards + np.where(terminated, self.gamma * terminal_value, 0.0)
-        discount = np.where(terminated, 0.0, self.gamma)
-        counts = visits.reshape(-1)[visited]
-        flat = q.reshape(-1)
-        max_change, sweeps = np.inf, 0
-        for sweeps in range(1, n_sweeps + 1):  # noqa: B007 (the count is reported)
-            v = np.where(bootstrap_mask, q, -np.inf).max(axis=1)
-            targets = base + discount * v[next_states]
-            mean_target = np.bincount(cell, weights=targets, minlength=q.size)[visited] / counts
-            delta = learning_rate * (mean_target - flat[visited])
-            flat[visited] += delta
-            max_change = float(np.abs(delta).max())
-            if max_change <= tol:
-                break
-
-        filled = np.zeros(q.shape, dtype=bool)
-        if fill:
-            filled = self._sgd_fill(cell, step_rewards, reliable)
+        seed = None if self.seed is None else int(self.seed)
+        sweeps, max_change, visits, filled = fit_table(
+            q,
+            states,
+            actions,
+            next_states,
+            terminated,
+            step_rewards,
+            self.gamma,
+            terminal_value,
+            n_sweeps,
+            min_visits,
+            learning_rate,
+            tol,
+            fill,
+            seed,
+        )
         report = OfflineReport(n, sweeps, max_change, visits, filled, time.perf_counter() - start)
         if self.verbose >= 1:
             print(
@@ -477,41 +428,6 @@ class TabularQ(BaseAlgorithm):
                 f"{int(filled.sum())} of {q.size} entries filled by SGD, {report.seconds:.3f} s"
             )
         return report
-
-    def _sgd_fill(self, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray) -> np.ndarray:
-        """Set the entries that are not ``reliable`` by SGD regression; return the mask of those set."""
-        from sklearn.exceptions import ConvergenceWarning
-        from sklearn.linear_model import SGDRegressor
-
-        q = self.q_table
-        n_states, n_actions = q.shape
-        rare = ~reliable
-        if not rare.any():
-            return rare
-        # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
-        # from the well-visited entries to the rare ones of the same row or column.
-        codes = np.zeros((q.size, n_states + n_actions))
-        s_idx, a_idx = np.divmod(np.arange(q.size), n_actions)
-        codes[np.arange(q.size), s_idx] = 1.0
-        codes[np.arange(q.size), n_states + a_idx] = 1.0
-        visits = np.bincount(cell, minlength=q.size)
-        seen = visits > 0
-        mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]
-        seed = None if self.seed is None else int(self.seed)
-        with warnings.catch_warnings():
-            # A few dozen entries rarely let SGD meet tol; the fit is an interpolation, not exact.
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
-            if reliable.any():
-                # Start from the immediate-reward model and fit the well-visited Q values (section 4.1).
-                q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(
-                    codes[reliable.reshape(-1)],
-                    q.reshape(-1)[reliable.reshape(-1)],
-                    coef_init=q_model.coef_,
-                    intercept_init=q_model.intercept_,
-                )
-        q.reshape(-1)[rare.reshape(-1)] = q_model.predict(codes[rare.reshape(-1)])
-        return rare
 
     # Saving and loading
 
@@ -570,9 +486,9 @@ class TabularQ(BaseAlgorithm):
                 raise FileNotFoundError(f"TabularQ model not found: {path}")
         if env is not None:
             env = maybe_make_env(env, 0)
-            discretizer = _find_discretizer(env)
+            discretizer = find_discretizer(env)
             if discretizer is not None:
-                env = _wrap_tabular(env, discretizer)
+                env = wrap_tabular(env, discretizer)
         try:
             model = super().load(path, env, device, custom_objects, print_system_info, force_reset, **kwargs)
         except (zipfile.BadZipFile, ValueError, KeyError, EOFError, RuntimeError, AssertionError) as err:
@@ -581,68 +497,3 @@ class TabularQ(BaseAlgorithm):
             raise ValueError(f"{path} holds a {type(model.policy).__name__}, not a TabularPolicy")
         model._rng = np.random.default_rng(model.seed)
         return model
-
-
-def _transition_fields(dataset: Any) -> dict[str, Any]:
-    names = ["observations", "actions", "next_observations", "terminations"]
-    fields = {}
-    for name in names:
-        value = dataset.get(name) if isinstance(dataset, Mapping) else getattr(dataset, name, None)
-        if value is None:
-            raise ValueError(f"dataset has no {name!r} field (needs {', '.join(names)})")
-        fields[name] = value
-    return fields
-
-
-def _find_discretizer(env: GymEnv) -> Discretizer | None:
-    if isinstance(env, VecEnv):
-        found = env.get_attr("tabular_discretizer") if env.has_attr("tabular_discretizer") else [None]
-        return found[0]
-    return getattr(env.unwrapped, "tabular_discretizer", None)
-
-
-def _raw_spaces(env: GymEnv) -> tuple[spaces.Space | None, spaces.Space | None]:
-    """The spaces of the env below any tabular wrapper, for predictions on raw observations."""
-    if isinstance(env, VecEnv):
-        # Only in-process envs can hand over their innermost env; others predict on table states only.
-        if not isinstance(env, DummyVecEnv):
-            return None, None
-        inner = env.envs[0].unwrapped
-    else:
-        inner = env.unwrapped
-    return inner.observation_space, inner.action_space
-
-
-def _wrap_tabular(env: GymEnv, discretizer: Discretizer) -> GymEnv:
-    """Put a raw env behind the table's spaces (:class:`DiscretizedEnv`); an env that is already tabular is kept."""
-    if isinstance(env.observation_space, spaces.Discrete):
-        return env
-    if isinstance(env, VecEnv):
-        raise ValueError("wrap each env in a tabular wrapper (e.g. DiscretizedEnv) before vectorising it")
-    assert isinstance(env, gym.Env)
-    return DiscretizedEnv(env, discretizer)
-
-
-class DiscretizedEnv(gym.Wrapper):
-    """Exposes a discretiser's cells as ``Discrete`` spaces; a cell's env action is drawn from ``np_random``.
-
-    :param env: the raw env.
-    :param discretizer: a :class:`Discretizer` with ``n_states`` and ``n_actions`` attributes.
-    """
-
-    def __init__(self, env: gym.Env, discretizer: Any) -> None:
-        super().__init__(env)
-        self.discretizer = discretizer
-        self.observation_space = spaces.Discrete(int(discretizer.n_states))
-        self.action_space = spaces.Discrete(int(discretizer.n_actions))
-
-    def reset(self, **kwargs: Any) -> tuple[int, dict[str, Any]]:
-        obs, info = self.env.reset(**kwargs)
-        return self.discretizer.state(obs), info
-
-    def step(self, action: Any) -> tuple[int, Any, bool, bool, dict[str, Any]]:
-        options = np.atleast_1d(np.asarray(self.discretizer.env_actions(int(action))))
-        env_action = int(options[self.env.unwrapped.np_random.integers(len(options))])
-        obs, reward, terminated, truncated, info = self.env.step(env_action)
-        info["env_action"] = env_action
-        return self.discretizer.state(obs), reward, terminated, truncated, info

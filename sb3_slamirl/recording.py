@@ -20,22 +20,19 @@ from dataclasses import dataclass, field
 from datetime import timedelta
 from pathlib import Path
 from types import TracebackType
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import cv2
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
-from evo.core.geometry import GeometryException, arc_len, umeyama_alignment
 
-from sb3_slamirl.io import atomic_path
+from sb3_slamirl.envs.map_spec import MapSpec
+from sb3_slamirl.slam.evaluation import Sim3
 from sb3_slamirl.slam.types import TrackingResult, TrackingState
+from sb3_slamirl.topdown import EST_COLOR, GT_COLOR, SAFE_COLOR, UNSAFE_COLOR, low_texture
 
-if TYPE_CHECKING:
-    # Typing only: importing the envs package at runtime would pull in pybullet for every recorder user.
-    from sb3_slamirl.envs.map_spec import MapSpec
-
-__all__ = ["METRICS", "Recorder", "Sim3", "default_blueprint"]
+__all__ = ["METRICS", "Recorder", "default_blueprint"]
 
 #: Scalar time series logged by :meth:`Recorder.log_step`, each under ``/metrics/<name>``.
 METRICS = ("delta_fov", "n_inliers", "n_matches", "tracker_state", "reward", "q_value", "collision")
@@ -47,77 +44,6 @@ _KEYPOINT_CLASSES = [
     (_MATCHED, "matched (outlier)", (255, 150, 0)),
     (_INLIER, "inlier", (0, 220, 60)),
 ]
-_GT_COLOR = (40, 110, 255)
-_EST_COLOR = (255, 120, 0)
-_SAFE_COLOR = (0, 200, 80)
-_UNSAFE_COLOR = (230, 30, 30)
-# Umeyama over all frames costs O(frames) Python per frame (evo loops over points); evenly spaced
-# correspondences bound that cost and barely change a Sim(3) fitted for display.
-_MAX_ALIGN_POINTS = 150
-
-
-@dataclass(frozen=True)
-class Sim3:
-    """A similarity transform ``x -> scale * rotation @ x + translation`` (tracker frame to world).
-
-    :param rotation: 3×3 rotation.
-    :param translation: (3,) translation.
-    :param scale: scale factor.
-    """
-
-    rotation: np.ndarray
-    translation: np.ndarray
-    scale: float
-
-    @classmethod
-    def fit(cls, source: np.ndarray, target: np.ndarray) -> Sim3 | None:
-        """Least-squares Sim(3) taking ``source`` points onto ``target`` (evo's Umeyama with scale).
-
-        :param source: (N, 3) points, e.g. estimated camera positions in the tracker's frame.
-        :param target: (N, 3) corresponding points, e.g. ground-truth positions.
-        :return: the transform, or None with fewer than 3 points or a degenerate (collinear) set.
-        """
-        if len(source) < 3 or _collinear(target):
-            return None
-        if len(source) > _MAX_ALIGN_POINTS:
-            keep = np.linspace(0, len(source) - 1, _MAX_ALIGN_POINTS).round().astype(int)
-            source, target = source[keep], target[keep]
-        try:
-            rotation, translation, scale = umeyama_alignment(source.T, target.T, with_scale=True)
-        except GeometryException:
-            return None
-        if not np.isfinite(scale) or scale <= 0:
-            return None
-        return cls(rotation, translation, float(scale))
-
-    @classmethod
-    def from_first_pose(
-        cls, T_source: np.ndarray, T_target: np.ndarray, source: np.ndarray, target: np.ndarray
-    ) -> Sim3 | None:
-        """Sim(3) for a (nearly) straight trajectory, where Umeyama cannot fix the roll about the line.
-
-        Rotation and anchor come from one pose pair, as evo's ``align_origin`` does
-        (``T_target · T_source⁻¹``); the scale is the ratio of the path lengths (evo's ``arc_len``).
-
-        :param T_source: 4×4 estimated pose of the first frame with an estimate.
-        :param T_target: 4×4 ground-truth pose of the same frame.
-        :param source: (N, 3) estimated positions from that frame on.
-        :param target: (N, 3) corresponding ground-truth positions.
-        :return: the transform, or None while the estimate has not moved.
-        """
-        length = arc_len(source)
-        if len(source) < 2 or not length > 1e-9:
-            return None
-        scale = arc_len(target) / length
-        rotation = T_target[:3, :3] @ T_source[:3, :3].T
-        return cls(rotation, T_target[:3, 3] - scale * rotation @ T_source[:3, 3], float(scale))
-
-    def apply(self, points: np.ndarray) -> np.ndarray:
-        """Transform (N, 3) points.
-
-        :param points: (N, 3) points in the source frame.
-        """
-        return self.scale * points @ self.rotation.T + self.translation
 
 
 @dataclass
@@ -351,10 +277,10 @@ class Recorder:
                     rr.Points3D(episode.alignment.apply(map_points), colors=episode.map_colors, radii=[0.02]),
                 )
                 self._last_map_frame = frame
-        self._rec.log("/world/gt_trajectory", rr.LineStrips3D(_finite_runs(gt), colors=[_GT_COLOR], radii=[0.015]))
+        self._rec.log("/world/gt_trajectory", rr.LineStrips3D(_finite_runs(gt), colors=[GT_COLOR], radii=[0.015]))
         self._rec.log(
             "/world/est_trajectory",
-            rr.LineStrips3D(_finite_runs(episode.aligned_est()), colors=[_EST_COLOR], radii=[0.015]),
+            rr.LineStrips3D(_finite_runs(episode.aligned_est()), colors=[EST_COLOR], radii=[0.015]),
         )
 
     def log_step(self, step_index: int, info: Mapping[str, Any], reward: float, q_value: float | None = None) -> None:
@@ -434,7 +360,7 @@ class Recorder:
             self._queue_metric("q_value", step, q_value)
         self.decisions.append((step, float(xy[0]), float(xy[1]), bool(safe), reason))
         positions = [(x, y, 0.03) for _, x, y, _, _ in self.decisions]
-        colors = [_SAFE_COLOR if ok else _UNSAFE_COLOR for _, _, _, ok, _ in self.decisions]
+        colors = [SAFE_COLOR if ok else UNSAFE_COLOR for _, _, _, ok, _ in self.decisions]
         labels = [("safe" if ok else "unsafe") + (f": {why}" if why else "") for _, _, _, ok, why in self.decisions]
         self._rec.log("/world/plan/decisions", rr.Points3D(positions, colors=colors, labels=labels, radii=[0.05]))
         if not safe:
@@ -443,7 +369,7 @@ class Recorder:
     # --- top-down picture ------------------------------------------------------------------------
 
     def save_topdown(self, png_path: str | os.PathLike, *, title: str | None = None) -> Path:
-        """Draw the recorded run from above into a PNG (matplotlib): floor plan, trajectories, map, decisions.
+        """Draw the recorded run from above into a PNG (:func:`sb3_slamirl.topdown.save_run_topdown`).
 
         Shows the last map's floor plan and the episodes recorded on that map. Works before or after
         :meth:`close`.
@@ -452,94 +378,9 @@ class Recorder:
         :param title: plot title; the map name when None.
         :return: the written path.
         """
-        from matplotlib.figure import Figure
-        from matplotlib.patches import Rectangle
+        from sb3_slamirl.topdown import save_run_topdown
 
-        # A bare Figure (no pyplot) leaves the caller's matplotlib backend and figure list alone.
-        spec = self.map_spec
-        aspect = 1.0 if spec is None else (spec.bounds[3] - spec.bounds[2]) / (spec.bounds[1] - spec.bounds[0])
-        fig = Figure(figsize=(6.0, 6.0 * min(max(aspect, 0.4), 1.6) + 1.0), dpi=120, layout="constrained")
-        ax = fig.subplots()
-        labelled: set[str] = set()
-
-        def once(label: str) -> str | None:
-            """The legend label the first time, None after (one legend entry per kind)."""
-            if label in labelled:
-                return None
-            labelled.add(label)
-            return label
-
-        if spec is not None:
-            xmin, xmax, ymin, ymax = spec.bounds
-            ax.imshow(
-                np.ma.masked_equal(np.asarray(spec.occupancy, dtype=float), 0.0),  # free cells stay transparent
-                origin="lower",
-                extent=(xmin, xmax, ymin, ymax),
-                cmap="Greys",
-                alpha=0.3,
-                vmin=0,
-                vmax=1,
-            )
-            floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
-            for (x0, x1, y0, y1), texture in floor:
-                if not _low_texture(texture):
-                    ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, color="wheat", alpha=0.5, lw=0, zorder=0))
-            for wall in spec.walls:
-                a, b = np.asarray(wall.start), np.asarray(wall.end)
-                for s0, s1, texture in wall.pieces():  # sparse posters: textured and plain stretches
-                    p0, p1 = a + (b - a) * s0 / wall.length, a + (b - a) * s1 / wall.length
-                    ax.plot(*zip(p0, p1), color="silver" if _low_texture(texture) else "black", lw=2.5)
-            for name, (x, y, yaw) in spec.starts.items():
-                ax.annotate("", (x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), (x, y), arrowprops={"arrowstyle": "->"})
-                ax.plot(x, y, "k^", ms=8)
-                ax.annotate(name, (x, y), xytext=(6, -12), textcoords="offset points", fontsize=8)
-            for name, (x, y) in spec.goals.items():
-                ax.plot(x, y, "*", color="gold", mec="black", ms=14)
-                ax.annotate(name, (x, y), xytext=(8, 6), textcoords="offset points", fontsize=8)
-            ax.set_xlim(xmin, xmax)
-            ax.set_ylim(ymin, ymax)
-        if self.path_xy is not None:
-            ax.plot(self.path_xy[:, 0], self.path_xy[:, 1], "--", color="purple", lw=1.2, label="global path")
-        for episode in self.episodes:
-            if spec is not None and episode.map_spec is not None and episode.map_spec.name != spec.name:
-                continue  # drawn on another map's floor plan it would mislead
-            if episode.alignment is not None and len(episode.map_points):
-                pts = episode.alignment.apply(episode.map_points)
-                ax.scatter(pts[:, 0], pts[:, 1], s=2, c=episode.map_colors / 255.0, alpha=0.6, linewidths=0)
-            if not episode.gt:
-                continue
-            gt = np.asarray(episode.gt, dtype=float).reshape(-1, 3)
-            est = episode.aligned_est()
-            ax.plot(gt[:, 0], gt[:, 1], color=np.array(_GT_COLOR) / 255, lw=1.8, label=once("ground truth"))
-            label = once("estimate (Sim(3)-aligned)")
-            ax.plot(est[:, 0], est[:, 1], color=np.array(_EST_COLOR) / 255, lw=1.2, label=label)
-            for x, y in episode.lost_xy:
-                ax.plot(x, y, "kx", ms=10, mew=2, label=once("tracking lost"))
-        for ok in (True, False):
-            pts = np.array([(x, y) for _, x, y, safe, _ in self.decisions if safe == ok]).reshape(-1, 2)
-            if len(pts):
-                color = np.array(_SAFE_COLOR if ok else _UNSAFE_COLOR) / 255
-                label = "safe decision" if ok else "unsafe decision"
-                # Below the trajectories (zorder 2), so a run of safe decisions does not hide the path taken.
-                ax.scatter(
-                    pts[:, 0],
-                    pts[:, 1],
-                    s=10 if ok else 30,
-                    marker="o" if ok else "X",
-                    color=color,
-                    zorder=1.5,
-                    label=label,
-                )
-        ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_title(title if title is not None else (spec.name if spec is not None else "run"))
-        if ax.get_legend_handles_labels()[0]:
-            fig.legend(loc="outside lower center", ncol=3, fontsize=7, frameon=False)
-        png_path = Path(png_path)
-        with atomic_path(png_path) as tmp:
-            fig.savefig(tmp, format="png", bbox_inches="tight")
-        return png_path
+        return save_run_topdown(png_path, self.map_spec, self.episodes, self.path_xy, self.decisions, title)
 
     # --- internals -------------------------------------------------------------------------------
 
@@ -609,14 +450,14 @@ class Recorder:
                     centers=centers,
                     half_sizes=half_sizes,
                     rotation_axis_angles=[rr.RotationAxisAngle(axis=(0, 0, 1), radians=a) for a in yaw],
-                    colors=[(200, 200, 200) if _low_texture(w.texture) else (70, 70, 70) for w in spec.walls],
+                    colors=[(200, 200, 200) if low_texture(w.texture) else (70, 70, 70) for w in spec.walls],
                     labels=[w.texture or "untextured" for w in spec.walls],
                     show_labels=False,
                 ),
             )
         # Textured floor is what keeps a downward-looking view trackable: tint it, leave plain floor bare.
         floor = [(spec.bounds, spec.floor_texture), *((p.bounds, p.texture) for p in spec.floor_patches)]
-        textured = [bounds for bounds, texture in floor if not _low_texture(texture)]
+        textured = [bounds for bounds, texture in floor if not low_texture(texture)]
         if textured:
             b = np.array(textured, dtype=float)
             self._rec.log(
@@ -683,17 +524,6 @@ class Recorder:
         if len(result.inliers) == len(keypoints):
             classes[np.asarray(result.inliers, dtype=bool)] = _INLIER
         self._rec.log("/world/camera/image/keypoints", rr.Points2D(keypoints, class_ids=classes, radii=[1.5]))
-
-
-def _collinear(points: np.ndarray, tolerance_m: float = 0.05) -> bool:
-    """Whether (N, 3) points lie within ``tolerance_m`` (RMS) of a line: Umeyama's roll about it is then noise."""
-    spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False) / np.sqrt(len(points))
-    return len(spread) < 2 or spread[1] < tolerance_m
-
-
-def _low_texture(texture: str | None) -> bool:
-    """Whether a wall texture gives a tracker little to hold on to (none, or one of the ``plain_*`` ones)."""
-    return texture is None or texture.startswith("plain")
 
 
 def _finite_runs(points: np.ndarray) -> list[np.ndarray]:

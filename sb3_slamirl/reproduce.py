@@ -137,6 +137,10 @@ def navigation_run(
     return result
 
 
+DEFAULT_WORKERS = 2
+"""Processes running the episodes of every stage: one per core of the 2-core machines it is sized for."""
+
+
 class Reproduction:
     """The pipeline over one output folder.
 
@@ -147,7 +151,9 @@ class Reproduction:
     :param label: the profile's name in the report.
     """
 
-    def __init__(self, out: Path, profile: Profile, workers: int = 1, seed: int = 0, label: str = "full") -> None:
+    def __init__(
+        self, out: Path, profile: Profile, workers: int = DEFAULT_WORKERS, seed: int = 0, label: str = "full"
+    ) -> None:
         self.out = Path(out)
         self.profile = profile
         self.label = label

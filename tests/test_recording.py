@@ -20,7 +20,8 @@ import rerun.chunk
 
 import sb3_slamirl
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
-from sb3_slamirl.recording import METRICS, Recorder, Sim3
+from sb3_slamirl.recording import METRICS, Recorder
+from sb3_slamirl.slam.evaluation import Sim3
 from sb3_slamirl.slam.types import TrackingResult, TrackingState
 
 # Deprecated rerun names called from the recorder fail the test, as RERUN_STRICT makes misuse fail.
@@ -43,7 +44,7 @@ def strict_rerun():
 
 
 def _tiny_map() -> MapSpec:
-    walls = [Wall((0.0, 0.0), (4.0, 0.0), "bricks"), Wall((4.0, 0.0), (4.0, 3.0), None)]
+    walls = [Wall((0.0, 0.0), (4.0, 0.0), "brick0"), Wall((4.0, 0.0), (4.0, 3.0), None)]
     return MapSpec("tiny", walls, (0.0, 4.0, 0.0, 3.0), starts={"start": (1.0, 1.0, 0.3)}, goals={"goal": (3.0, 2.0)})
 
 

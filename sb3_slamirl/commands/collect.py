@@ -8,16 +8,13 @@ from pathlib import Path
 
 from sb3_slamirl.artifacts import DEFAULT_DATA
 from sb3_slamirl.commands import config_from_args
-from sb3_slamirl.data.collect import CollectConfig, CollectionError, collect
-
-N_TRANSITIONS = 13_500
-"""The paper's collection size (section 4.1)."""
+from sb3_slamirl.data.collect import PAPER_TRANSITIONS, CollectConfig, CollectionError, collect
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``slamirl collect``."""
     d = CollectConfig()
-    parser.add_argument("-n", "--n-transitions", type=int, default=N_TRANSITIONS, help="transitions to record")
+    parser.add_argument("-n", "--n-transitions", type=int, default=PAPER_TRANSITIONS, help="transitions to record")
     parser.add_argument("--out", type=Path, default=DEFAULT_DATA, help="collection folder (resumed if it exists)")
     parser.add_argument("--maps", nargs="+", default=list(d.maps), help="maps visited in turn")
     parser.add_argument("--seed", type=int, default=d.seed, help="seed of episode 0 (episode e uses seed + e)")

@@ -7,7 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from sb3_slamirl.report import write_report
-from sb3_slamirl.reproduce import PROFILES, Profile, Reproduction, check_profile
+from sb3_slamirl.reproduce import DEFAULT_WORKERS, PROFILES, Profile, Reproduction, check_profile
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -21,7 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")
-    parser.add_argument("--workers", type=int, default=2, help="processes running episodes in every stage")
+    parser.add_argument(
+        "--workers", type=int, default=DEFAULT_WORKERS, help="processes running episodes in every stage"
+    )
     parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
     parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: the profile's)")
 

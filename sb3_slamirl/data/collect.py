@@ -170,9 +170,13 @@ def contiguous_steps(lengths: dict[int, int]) -> tuple[int, int]:
     return total, k
 
 
+PAPER_TRANSITIONS = 13_500
+"""The paper's collection size (section 4.1), the default of :func:`collect`."""
+
+
 def collect(
     out: str | os.PathLike,
-    n_transitions: int = 13_500,
+    n_transitions: int = PAPER_TRANSITIONS,
     config: CollectConfig | None = None,
     workers: int = 1,
     progress_bar: bool = True,

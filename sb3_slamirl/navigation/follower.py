@@ -14,11 +14,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from evo.core.geometry import umeyama_alignment
 
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.path import GlobalPath, inflate
+from sb3_slamirl.slam.evaluation import Sim3
 
 COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
 _CLEARANCE_PENALTY = 5.0  # metres: ranks an action that grazes a wall after those that keep clear
@@ -339,8 +339,10 @@ class TrackerPose:
     """The tracker's camera pose, mapped into the floor plan's frame.
 
     A monocular tracker's world frame and scale are arbitrary, so its camera positions are
-    aligned to the odometry positions of the same steps by a least-squares similarity (Umeyama).
-    Until enough well-spread pairs exist, or while the tracker has no pose, odometry is used.
+    aligned to the odometry positions of the same steps by a least-squares similarity
+    (:class:`sb3_slamirl.slam.evaluation.Sim3`, evo's Umeyama). Until enough well-spread pairs exist,
+    while they lie along a line (where the roll about it is undetermined), or while the tracker has
+    no pose, odometry is used.
 
     :param min_pairs: pairs needed before the alignment is used.
     :param min_spread: spread (metres, RMS about the mean) the odometry positions must have.
@@ -366,7 +368,9 @@ class TrackerPose:
         odo = np.array(self._odometry)
         if len(odo) < self.min_pairs or np.sqrt(((odo - odo.mean(0)) ** 2).sum(1).mean()) < self.min_spread:
             return np.asarray(odometry_pose, dtype=float)
-        r, t, c = umeyama_alignment(np.array(self._camera).T, odo.T, with_scale=True)
-        xy = c * r @ T[:3, 3] + t
-        forward = r @ T[:3, 2]  # the camera looks along its z axis
+        alignment = Sim3.fit(np.array(self._camera), odo)
+        if alignment is None:  # odometry along a line: the roll about it is undetermined
+            return np.asarray(odometry_pose, dtype=float)
+        xy = alignment.apply(T[None, :3, 3])[0]
+        forward = alignment.rotation @ T[:3, 2]  # the camera looks along its z axis
         return np.array([xy[0], xy[1], math.atan2(forward[1], forward[0])])

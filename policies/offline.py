@@ -1,0 +1,135 @@
+"""The offline learner of :class:`sb3_slamirl.policies.TabularQ`: sweeps of equation (6) over logged
+transitions, then the SGD fill of rarely visited entries (the paper's section 4.1)."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass
+class OfflineReport:
+    """What :meth:`sb3_slamirl.policies.TabularQ.learn_offline` did.
+
+    :param n_transitions: transitions used.
+    :param n_sweeps: sweeps run (fewer than asked when the table converged first).
+    :param max_change: largest change of a table entry in the last sweep.
+    :param visits: ``(n_states, n_actions)`` number of transitions per entry.
+    :param filled: ``(n_states, n_actions)`` bool, entries set by the SGD fill.
+    :param seconds: wall time of the call.
+    """
+
+    n_transitions: int
+    n_sweeps: int
+    max_change: float
+    visits: np.ndarray
+    filled: np.ndarray
+    seconds: float
+
+    @property
+    def filled_entries(self) -> list[tuple[int, int]]:
+        """``(state, action)`` pairs set by the SGD fill."""
+        return [(int(s), int(a)) for s, a in np.argwhere(self.filled)]
+
+
+def transition_fields(dataset: Any) -> dict[str, Any]:
+    """A dataset's ``observations``, ``actions``, ``next_observations`` and ``terminations`` (object or mapping)."""
+    names = ["observations", "actions", "next_observations", "terminations"]
+    fields = {}
+    for name in names:
+        value = dataset.get(name) if isinstance(dataset, Mapping) else getattr(dataset, name, None)
+        if value is None:
+            raise ValueError(f"dataset has no {name!r} field (needs {', '.join(names)})")
+        fields[name] = value
+    return fields
+
+
+def fit_table(
+    q: np.ndarray,
+    states: np.ndarray,
+    actions: np.ndarray,
+    next_states: np.ndarray,
+    terminated: np.ndarray,
+    step_rewards: np.ndarray,
+    gamma: float,
+    terminal_value: float,
+    n_sweeps: int,
+    min_visits: int,
+    learning_rate: float,
+    tol: float,
+    fill: bool,
+    seed: int | None,
+) -> tuple[int, float, np.ndarray, np.ndarray]:
+    """Learn the table ``q`` (in place) from transitions given as table cells.
+
+    Each sweep moves every visited entry towards the mean TD target of its transitions, bootstrapping
+    from the previous sweep's table over the entries with at least ``min_visits`` transitions (all of
+    a row that has none). A terminated transition bootstraps from ``terminal_value`` (0 for a terminal
+    failure, ``r_abs / (1 − γ)`` for an absorbing one). Then :func:`sgd_fill` sets the rare entries.
+
+    :return: ``(sweeps, max_change, visits, filled)``: sweeps run, the last sweep's largest change,
+        transitions per entry and the mask of entries set by the fill.
+    """
+    n_actions = q.shape[1]
+    cell = states * n_actions + actions
+    visits = np.bincount(cell, minlength=q.size).reshape(q.shape)
+    visited = visits.reshape(-1) > 0
+    reliable = visits >= min_visits
+    # A row with no reliable entry bootstraps from all its entries rather than from none.
+    bootstrap_mask = np.where(reliable.any(axis=1, keepdims=True), reliable, True)
+    base = step_rewards + np.where(terminated, gamma * terminal_value, 0.0)
+    discount = np.where(terminated, 0.0, gamma)
+    counts = visits.reshape(-1)[visited]
+    flat = q.reshape(-1)
+    max_change, sweeps = np.inf, 0
+    for sweeps in range(1, n_sweeps + 1):  # noqa: B007 (the count is reported)
+        v = np.where(bootstrap_mask, q, -np.inf).max(axis=1)
+        targets = base + discount * v[next_states]
+        mean_target = np.bincount(cell, weights=targets, minlength=q.size)[visited] / counts
+        delta = learning_rate * (mean_target - flat[visited])
+        flat[visited] += delta
+        max_change = float(np.abs(delta).max())
+        if max_change <= tol:
+            break
+    filled = sgd_fill(q, cell, step_rewards, reliable, seed) if fill else np.zeros(q.shape, dtype=bool)
+    return sweeps, max_change, visits, filled
+
+
+def sgd_fill(
+    q: np.ndarray, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray, seed: int | None
+) -> np.ndarray:
+    """Set the entries of ``q`` that are not ``reliable`` by SGD regression; return the mask of those set."""
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.linear_model import SGDRegressor
+
+    n_states, n_actions = q.shape
+    rare = ~reliable
+    if not rare.any():
+        return rare
+    # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
+    # from the well-visited entries to the rare ones of the same row or column.
+    codes = np.zeros((q.size, n_states + n_actions))
+    s_idx, a_idx = np.divmod(np.arange(q.size), n_actions)
+    codes[np.arange(q.size), s_idx] = 1.0
+    codes[np.arange(q.size), n_states + a_idx] = 1.0
+    visits = np.bincount(cell, minlength=q.size)
+    seen = visits > 0
+    mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]
+    with warnings.catch_warnings():
+        # A few dozen entries rarely let SGD meet tol; the fit is an interpolation, not exact.
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(codes[seen], mean_reward)
+        if reliable.any():
+            # Start from the immediate-reward model and fit the well-visited Q values (section 4.1).
+            q_model = SGDRegressor(random_state=seed, max_iter=2000, tol=1e-6).fit(
+                codes[reliable.reshape(-1)],
+                q.reshape(-1)[reliable.reshape(-1)],
+                coef_init=q_model.coef_,
+                intercept_init=q_model.intercept_,
+            )
+    q.reshape(-1)[rare.reshape(-1)] = q_model.predict(codes[rare.reshape(-1)])
+    return rare
