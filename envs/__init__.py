@@ -4,7 +4,7 @@ from sb3_slamirl.envs.actions import N_ACTIONS, TURNS_DEG, decode_action, encode
 from sb3_slamirl.envs.active_slam import ENV_SETTINGS, OBSERVATION_NAMES, ActiveSlamEnv, make_env
 from sb3_slamirl.envs.map_spec import FloorPatch, MapSpec, Wall
 from sb3_slamirl.envs.maps import MAP_NAMES, PAPER_MAPS, load_map_spec, make_map
-from sb3_slamirl.envs.tabular import TableOneDiscretizer, TableOneWrapper
+from sb3_slamirl.envs.tabular import RichDiscretizer, TableOneDiscretizer, fit_fov_cap
 from sb3_slamirl.envs.world import CameraWorld
 
 __all__ = [
@@ -18,11 +18,12 @@ __all__ = [
     "CameraWorld",
     "FloorPatch",
     "MapSpec",
+    "RichDiscretizer",
     "TableOneDiscretizer",
-    "TableOneWrapper",
     "Wall",
     "decode_action",
     "encode_action",
+    "fit_fov_cap",
     "load_map_spec",
     "make_env",
     "make_map",

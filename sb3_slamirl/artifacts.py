@@ -111,7 +111,7 @@ def threshold_from_transitions(model: Any, dataset: Any, discretizer: Any) -> Th
     :param model: a model with ``q_values`` over tabular states.
     :param dataset: a :class:`sb3_slamirl.data.TransitionDataset` (``observations``, ``actions``,
         ``terminations``).
-    :param discretizer: the Table 1 discretiser.
+    :param discretizer: the model's discretiser (``model.discretizer``: Table 1, fitted bins or a richer state).
     """
     states = np.array([discretizer.state(obs) for obs in dataset.observations], dtype=np.int64)
     columns = np.array([discretizer.action(int(a)) for a in dataset.actions], dtype=np.int64)
@@ -123,7 +123,7 @@ def load_threshold(model: Any, discretizer: Any, data_dir: str | os.PathLike | N
     """Read the training transitions and choose the threshold on them.
 
     :param model: the planner's model.
-    :param discretizer: the Table 1 discretiser.
+    :param discretizer: the model's discretiser (``model.discretizer``: Table 1, fitted bins or a richer state).
     :param data_dir: ``slamirl collect``'s folder (or its dataset); None uses :data:`DEFAULT_DATA`.
     :raises FileNotFoundError: naming the command that writes the dataset.
     """

@@ -1,7 +1,15 @@
 import numpy as np
 import pytest
 
-from sb3_slamirl.envs import ActiveSlamEnv, TableOneDiscretizer, TableOneWrapper, decode_action, encode_action
+from sb3_slamirl.envs import (
+    ActiveSlamEnv,
+    RichDiscretizer,
+    TableOneDiscretizer,
+    decode_action,
+    encode_action,
+    fit_fov_cap,
+)
+from sb3_slamirl.policies import DiscretizedEnv
 
 D = TableOneDiscretizer()
 
@@ -40,7 +48,7 @@ def test_tabular_actions_outside_the_table_are_rejected(bad):
 
 
 def test_wrapper_exposes_table_one():
-    env = TableOneWrapper(ActiveSlamEnv("map1", width=160, height=120, frames_per_step=2))
+    env = DiscretizedEnv(ActiveSlamEnv("map1", width=160, height=120, frames_per_step=2), D)
     assert env.observation_space.n == 20 and env.action_space.n == 40
     obs, _ = env.reset(seed=0)
     assert obs == 0
@@ -48,3 +56,34 @@ def test_wrapper_exposes_table_one():
     assert 0 <= obs < 20 and D.action(info["env_action"]) == 3
     assert abs(info["delta_theta_deg"]) == pytest.approx(4.5)
     env.close()
+
+
+def test_a_fitted_cap_narrows_the_bins():
+    # A tracker whose overlap stays under 100 features: the paper's cap puts every step in bins 0-3.
+    overlaps = np.random.default_rng(0).gamma(2.0, 15.0, size=2000)
+    cap = fit_fov_cap(overlaps)
+    assert cap % 20 == 0 and np.quantile(overlaps, 0.99) <= cap < np.quantile(overlaps, 0.99) + 20
+    fitted = TableOneDiscretizer(cap)
+    states = [fitted.state(np.array([d / 600, 0.0])) for d in np.round(overlaps)]
+    paper = [D.state(np.array([d / 600, 0.0])) for d in np.round(overlaps)]
+    assert len(set(paper)) <= 6 < len(set(states)) == 20
+    assert fitted.state(np.array([1.0, 0.0])) == 19 and TableOneDiscretizer(600).fov_cap == D.fov_cap
+    with pytest.raises(ValueError, match="fov_cap must be an integer in \\[20, 600\\], got 601"):
+        TableOneDiscretizer(601)
+    with pytest.raises(ValueError, match="no finite"):
+        fit_fov_cap([np.nan])
+
+
+def test_rich_state_tells_apart_what_delta_fov_alone_cannot():
+    rich = RichDiscretizer(fov_cap=100, inlier_edges=[60, 150], n_fov_bins=5)
+    assert rich.n_states == 15 and rich.n_actions == 40
+    # The same ΔFOV with 45 and with 300 points tracked: one Table 1 state, two rich states.
+    few, many = np.array([40 / 600, 45 / 600]), np.array([40 / 600, 300 / 600])
+    assert D.state(few) == D.state(many) and rich.state(few) != rich.state(many)
+    assert rich.state(few) == 2 * 3 + 0 and rich.state(many) == 2 * 3 + 2
+    assert rich.action(encode_action(-1, 4.5)) == D.action(encode_action(-1, 4.5))
+    obs = np.column_stack([np.arange(0, 200) / 600, np.tile([30, 90, 300], 67)[:200] / 600])
+    fitted = RichDiscretizer.from_data(obs, obs, n_fov_bins=4, n_inlier_bins=3)
+    assert fitted.n_states == 12 and len({fitted.state(o) for o in obs}) == 12
+    with pytest.raises(ValueError, match="increasing"):
+        RichDiscretizer(100, [50, 50])

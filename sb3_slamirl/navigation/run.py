@@ -184,7 +184,8 @@ def navigate(
         elif planner == "oracle":
             nav = OraclePlanner(spec, goal_xy, actions, step_length, unwrapped, goal_radius=goal_radius)
         else:
-            discretizer = unwrapped.tabular_discretizer
+            # The model's own states: its ΔFOV bins may be fitted to its data, or its state richer than Table 1.
+            discretizer = getattr(model, "discretizer", None) or unwrapped.tabular_discretizer
             choice = threshold if threshold is not None else load_threshold(model, discretizer, data_dir).threshold
             nav = SlamSafePlanner(spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner)
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
