@@ -7,7 +7,10 @@ the paper. All agents see the same seeds on the same maps, so their episodes are
 
 Episodes cut by the step cap are right-censored: their length is a lower bound on the steps to
 failure. They count with their cap length in the mean and median (which thus under-state a
-long-lived agent), and the table reports how many there were.
+long-lived agent), and the table reports how many there were. The Kaplan–Meier curves
+(:func:`kaplan_meier`, ``fig3_kaplan_meier.png``) and the log-rank test (:func:`logrank_p`, IRL
+against the expert) treat them as censored, as survival statistics should (scipy's ``ecdf`` and
+``logrank`` on ``CensoredData``).
 """
 
 from __future__ import annotations
@@ -15,6 +18,7 @@ from __future__ import annotations
 import contextlib
 import os
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -80,6 +84,89 @@ def markdown_table(summaries: list[dict[str, Any]]) -> str:
             f"| {s['median']:.1f} | [{s['median_ci'][0]:.1f}, {s['median_ci'][1]:.1f}] | {s['n_censored']} |"
         )
     return "\n".join(lines) + "\n"
+
+
+def _censored(summary: dict[str, Any]) -> Any:
+    from scipy.stats import CensoredData
+
+    lengths = np.asarray(summary["lengths"], dtype=float)
+    failed = np.asarray(summary["terminated"], dtype=bool)
+    return CensoredData(uncensored=lengths[failed], right=lengths[~failed])
+
+
+def kaplan_meier(summary: dict[str, Any], confidence: float = 0.95) -> dict[str, list[float]]:
+    """The Kaplan–Meier estimate of P(still tracking after t steps) of one agent, with its pointwise band.
+
+    :param summary: a :meth:`~sb3_slamirl.survival.Survival.summary` (``lengths``, ``terminated``).
+    :param confidence: level of the band (scipy's log-log interval, which stays in [0, 1]).
+    :return: ``steps``, ``survival``, ``low``, ``high``: the curve's steps (0 first) and values.
+    """
+    from scipy.stats import ecdf
+
+    lengths, failed = np.asarray(summary["lengths"], dtype=float), np.asarray(summary["terminated"], dtype=bool)
+    if not len(lengths):
+        raise ValueError(f"agent {summary.get('agent')!r} has no episodes")
+    if not failed.any():
+        # No failure at all: the curve stays at 1 up to the longest episode.
+        return {"steps": [0.0, float(lengths.max())], "survival": [1.0, 1.0], "low": [1.0, 1.0], "high": [1.0, 1.0]}
+    sf = ecdf(_censored(summary)).sf
+    with warnings.catch_warnings():
+        # The log-log band is undefined where the estimate is 0 or 1; those points are filled below.
+        warnings.filterwarnings("ignore", message="The confidence interval is undefined", category=RuntimeWarning)
+        band = sf.confidence_interval(confidence, method="log-log")
+
+    def from_one(values: np.ndarray) -> list[float]:
+        # The curve starts at 1; scipy leaves the band undefined (NaN) where the estimate reaches 0.
+        return np.nan_to_num(np.concatenate([[1.0], values]), nan=0.0).tolist()
+
+    return {
+        "steps": [0.0, *sf.quantiles.tolist()],
+        "survival": from_one(sf.probabilities),
+        "low": from_one(band.low.probabilities),
+        "high": from_one(band.high.probabilities),
+    }
+
+
+def logrank_p(a: dict[str, Any], b: dict[str, Any]) -> float:
+    """Two-sided log-rank p of two agents' steps to SLAM failure, capped episodes censored.
+
+    :param a: one agent's :meth:`~sb3_slamirl.survival.Survival.summary`.
+    :param b: the other's.
+    """
+    from scipy.stats import logrank
+
+    return float(logrank(_censored(a), _censored(b)).pvalue)
+
+
+def plot_kaplan_meier(summaries: list[dict[str, Any]], path: str | os.PathLike, title: str | None = None) -> Path:
+    """Fig. 3 as survival curves: Kaplan–Meier P(still tracking) per agent with its 95 % band.
+
+    :param summaries: one summary per agent.
+    :param path: the PNG to write (atomically).
+    :param title: figure title.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.0, 3.6), dpi=120)
+    for s in summaries:
+        curve = kaplan_meier(s)
+        color = _AGENT_COLORS.get(s["agent"], "#7f7f7f")
+        ax.step(curve["steps"], curve["survival"], where="post", color=color, label=f"{s['agent']} (n={s['n']})")
+        ax.fill_between(curve["steps"], curve["low"], curve["high"], step="post", color=color, alpha=0.15)
+    ax.set_xlabel("steps")
+    ax.set_ylabel("P(tracker still OK)")
+    ax.set_ylim(0, 1.02)
+    ax.set_title(title or "Steps to SLAM failure: Kaplan–Meier, 95 % bands; capped episodes censored", fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+    return path
 
 
 def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, title: str | None = None) -> Path:
@@ -215,7 +302,8 @@ def rollouts(
 
 
 def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
-    """Roll out every agent, then write ``survival.json``, ``survival.md`` and ``fig3_steps_to_failure.png``.
+    """Roll out every agent, then write ``survival.json``, ``survival.md``, ``fig3_steps_to_failure.png`` and
+    ``fig3_kaplan_meier.png``.
 
     :param config: the settings.
     :return: one :meth:`Survival.summary` per agent.
@@ -274,6 +362,11 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
     with atomic_path(out / "survival.md") as tmp:
         tmp.write_text(table)
     png = plot_survival(summaries, out / "fig3_steps_to_failure.png")
+    curves = plot_kaplan_meier(summaries, out / "fig3_kaplan_meier.png")
     print(table, end="")
-    print(f"-> {out / 'survival.json'}, {out / 'survival.md'}, {png} ({time.perf_counter() - start:.0f} s)")
+    by_agent = {s["agent"]: s for s in summaries}
+    if {"irl", "expert"} <= set(by_agent):
+        p_value = logrank_p(by_agent["irl"], by_agent["expert"])
+        print(f"log-rank test, IRL against expert (capped episodes censored): p = {p_value:.3f}")
+    print(f"-> {out / 'survival.json'}, {out / 'survival.md'}, {png}, {curves} ({time.perf_counter() - start:.0f} s)")
     return summaries

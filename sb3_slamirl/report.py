@@ -77,6 +77,25 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
+def fig3_survival_lines(summaries: list[dict[str, Any]], eval_dir: Path, out: Path) -> list[str]:
+    """The Kaplan–Meier figure and the log-rank test of IRL against the expert, capped episodes censored."""
+    from sb3_slamirl.evaluation import logrank_p
+
+    lines = []
+    curves = eval_dir / "fig3_kaplan_meier.png"
+    if curves.is_file():
+        lines += ["", f"![Kaplan–Meier survival]({os.path.relpath(curves, out)})", ""]
+    by_agent = {s["agent"]: s for s in summaries}
+    if {"irl", "expert"} <= set(by_agent):
+        p_value = logrank_p(by_agent["irl"], by_agent["expert"])
+        verdict = "different" if p_value < 0.05 else "not distinguishable"
+        lines.append(
+            f"Log-rank test of the IRL agent against the expert, episodes at the step cap censored: p = {p_value:.3f} "
+            f"({verdict} at the 5 % level)."
+        )
+    return lines
+
+
 def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -> Path:
     """Write ``report.md`` (and ``table3.json``) into the reproduction's folder; return the report's path."""
     from sb3_slamirl.evaluation import markdown_table
@@ -118,6 +137,7 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
         f"![steps to SLAM failure]({os.path.relpath(fig3, out)})",
         "",
         markdown_table(survival["agents"]),
+        *fig3_survival_lines(survival["agents"], reproduction.eval_dir, out),
         "The paper's Fig. 3 shows the IRL agent surviving longer than the RL expert.",
         "",
         "## Table 3: goal navigation",

@@ -45,12 +45,13 @@ class Profile:
     :param width: camera image width, pixels.
     :param height: camera image height, pixels.
     :param collect_maps: maps the transitions are logged on.
-    :param max_steps: episode step cap of the survival episodes.
+    :param max_steps: episode step cap of the μ episodes.
     :param expert_episodes: episodes measuring μ_E (the paper: 20).
     :param irl_iterations: most IRL iterations.
     :param irl_episodes: episodes per μ estimate (the paper: 20).
     :param irl_eval_episodes: held-out episodes that choose the best IRL iteration.
     :param eval_episodes: episodes per agent for Fig. 3.
+    :param eval_max_steps: step cap of Fig. 3's episodes (the paper's 200: fewer censor the long-lived agents).
     :param nav_maps: maps of Table 3.
     :param nav_runs: seeded runs per map and planner (the paper: 10).
     """
@@ -67,6 +68,7 @@ class Profile:
     eval_episodes: int
     nav_maps: tuple[str, ...]
     nav_runs: int
+    eval_max_steps: int = 200
 
 
 PAPER = Profile(  # the paper's scale; on 2 cores many hours, dominated by μ episodes of up to 200 steps
@@ -111,6 +113,7 @@ QUICK = (
         eval_episodes=4,
         nav_maps=NAV_MAPS,
         nav_runs=1,
+        eval_max_steps=30,
     )
 )
 PROFILES = {"quick": QUICK, "full": FULL, "paper": PAPER}
@@ -256,14 +259,18 @@ class Reproduction:
         self._stage("irl", done, config, run)
 
     def evaluate(self) -> None:
-        done = readable(self.eval_dir / "survival.json", self.eval_dir / "fig3_steps_to_failure.png")
+        done = readable(
+            self.eval_dir / "survival.json",
+            self.eval_dir / "fig3_steps_to_failure.png",
+            self.eval_dir / "fig3_kaplan_meier.png",
+        )
         config = EvaluateConfig(
             episodes=self.profile.eval_episodes,
             data=self.data_dir,
             expert=self.expert_dir / "expert.zip",
             irl=self._irl_model(),
             out=self.eval_dir,
-            max_steps=self.profile.max_steps,
+            max_steps=self.profile.eval_max_steps,
             workers=self.workers,
         )
         self._stage("evaluate", done, config, lambda: evaluate(config))

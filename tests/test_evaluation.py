@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sb3_slamirl.evaluation import markdown_table, plot_survival
+from sb3_slamirl.evaluation import kaplan_meier, logrank_p, markdown_table, plot_kaplan_meier, plot_survival
 from sb3_slamirl.survival import Survival
 
 
@@ -50,3 +50,20 @@ def test_evaluate_command_end_to_end(tmp_path) -> None:
     assert (out / "fig3_steps_to_failure.png").is_file() and "| random | 2 |" in (out / "survival.md").read_text()
     # A missing learnt agent names the command that makes it.
     assert main([*args[:2], "expert", "--expert", str(tmp_path / "none.zip"), *args[3:]]) == 2
+
+
+def test_kaplan_meier_counts_capped_episodes_as_censored(tmp_path) -> None:
+    expert = Survival("expert", np.array([60, 60, 12, 60, 30, 45]), np.array([0, 0, 1, 0, 1, 1], bool)).summary()
+    curve = kaplan_meier(expert)
+    # By hand: 6 at risk, failures at 12, 30 and 45 with 6, 5 and 4 at risk; the three capped at 60 stay.
+    assert curve["steps"] == [0.0, 12.0, 30.0, 45.0, 60.0]
+    assert curve["survival"] == pytest.approx([1.0, 5 / 6, 5 / 6 * 4 / 5, 5 / 6 * 4 / 5 * 3 / 4, 0.5])
+    assert all(lo <= sv <= hi for lo, sv, hi in zip(curve["low"], curve["survival"], curve["high"]))
+    # Counted as failures at the cap, the same episodes would end the curve at 0.
+    as_failures = Survival("expert", np.array([60, 60, 12, 60, 30, 45]), np.ones(6, bool)).summary()
+    assert kaplan_meier(as_failures)["survival"][-1] == 0.0
+    never = Survival("irl", np.array([60, 60]), np.zeros(2, bool)).summary()
+    assert kaplan_meier(never)["survival"] == [1.0, 1.0]
+    random = Survival("random", np.array([2, 3, 5, 4, 6, 3]), np.ones(6, bool)).summary()
+    assert logrank_p(expert, random) < 0.01 < logrank_p(expert, expert)
+    assert plot_kaplan_meier([random, expert, never], tmp_path / "km.png").stat().st_size > 1000

@@ -17,6 +17,7 @@ TINY = Profile(
     eval_episodes=1,
     nav_maps=("map2",),
     nav_runs=1,
+    eval_max_steps=8,
 )
 
 
