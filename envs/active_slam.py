@@ -22,6 +22,7 @@ from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.maps import MAP_NAMES, load_map_spec, make_map
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
 from sb3_slamirl.envs.world import CameraWorld
+from sb3_slamirl.errors import InvalidSettingError, TrackerInitError
 from sb3_slamirl.features import FEATURE_NAMES, FOV_CAP, expert_reward, step_features
 from sb3_slamirl.slam import MonocularTracker, TrackingResult, TrackingState
 
@@ -90,7 +91,8 @@ class ActiveSlamEnv(gym.Env):
         at every reset from ``np_random`` unless ``map_seed`` fixes it. Ignored when ``map_spec`` is given.
     :param width: image width, pixels.
     :param height: image height, pixels.
-    :param render_mode: ``"rgb_array"`` (the last camera frame) or None.
+    :param render_mode: ``"rgb_array"`` (``render()`` returns the last camera frame) or None, Gymnasium's
+        default (``render()`` returns None).
     :param step_length: arc length of one step, metres.
     :param frames_per_step: frames rendered and tracked along each step's motion (the last at its end).
     :param max_steps: steps after which an episode is truncated.
@@ -118,7 +120,7 @@ class ActiveSlamEnv(gym.Env):
         map_name: str = "map1",
         width: int = 320,
         height: int = 240,
-        render_mode: str | None = "rgb_array",
+        render_mode: str | None = None,
         step_length: float = 1.0,
         frames_per_step: int = 4,
         max_steps: int = 200,
@@ -137,21 +139,23 @@ class ActiveSlamEnv(gym.Env):
             map_spec = load_map_spec(map_spec)
             map_name = map_spec.name
         elif map_name not in MAP_NAMES:
-            raise ValueError(f"unknown map_name {map_name!r}; valid choices: {list(MAP_NAMES)}")
+            raise InvalidSettingError(f"unknown map_name {map_name!r}; valid choices: {list(MAP_NAMES)}")
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"unknown render_mode {render_mode!r}; valid choices: [None, 'rgb_array']")
+            raise InvalidSettingError(f"unknown render_mode {render_mode!r}; valid choices: [None, 'rgb_array']")
         if observation not in ("vector", "dict"):
-            raise ValueError(f"unknown observation {observation!r}; valid choices: ['vector', 'dict']")
-        if not step_length > 0:
-            raise ValueError(f"step_length must be positive, got {step_length}")
+            raise InvalidSettingError(f"unknown observation {observation!r}; valid choices: ['vector', 'dict']")
+        if not (math.isfinite(step_length) and step_length > 0):
+            raise InvalidSettingError(f"step_length must be positive, got {step_length}")
         for label, value in (("frames_per_step", frames_per_step), ("max_steps", max_steps)):
             if int(value) != value or value < 1:
-                raise ValueError(f"{label} must be a positive integer, got {value!r}")
-        if not actuation_noise >= 0:
-            raise ValueError(f"actuation_noise must be >= 0, got {actuation_noise}")
+                raise InvalidSettingError(f"{label} must be a positive integer, got {value!r}")
+        if not (math.isfinite(actuation_noise) and actuation_noise >= 0):
+            raise InvalidSettingError(f"actuation_noise must be finite and >= 0, got {actuation_noise}")
         jitter = tuple(float(v) for v in start_jitter)
         if len(jitter) != 2 or not all(math.isfinite(v) and v >= 0 for v in jitter):
-            raise ValueError(f"start_jitter must be (metres, degrees), both finite and >= 0, got {start_jitter!r}")
+            raise InvalidSettingError(
+                f"start_jitter must be (metres, degrees), both finite and >= 0, got {start_jitter!r}"
+            )
         self.start_jitter: tuple[float, float] = (jitter[0], jitter[1])
         self.map_name = map_name
         self.render_mode = render_mode
@@ -209,7 +213,7 @@ class ActiveSlamEnv(gym.Env):
 
         :param seed: seeds ``np_random``, hence the random map, random start and actuation noise.
         :param options: unused.
-        :raises RuntimeError: when the tracker cannot initialise within ``init_max_frames`` frames.
+        :raises TrackerInitError: when the tracker cannot initialise within ``init_max_frames`` frames.
         """
         super().reset(seed=seed)
         new_maps = self.map_name == "random" and self.map_seed is None
@@ -227,7 +231,7 @@ class ActiveSlamEnv(gym.Env):
             if self._initialise_tracker():
                 break
         else:
-            raise RuntimeError(
+            raise TrackerInitError(
                 f"the tracker could not initialise on {self.map_name} from start {self.start!r} "
                 f"(pose {np.round(self._pose, 2).tolist()}) within {self.init_max_frames} frames: "
                 f"last state {self._result.state.name}, {self._result.n_matches} matches. "
@@ -476,6 +480,27 @@ def _arc_pose(pose: np.ndarray, direction: int, length: float, turn: float, frac
 
 ENV_SETTINGS: tuple[str, ...] = ("width", "height", "max_steps", "frames_per_step", "actuation_noise")
 """The settings a collection records (``slamirl collect``'s ``config.json``) and every later stage reuses."""
+
+
+ENV_ID = "sb3_slamirl/ActiveSlam-v0"
+"""The env's Gymnasium id; ``import sb3_slamirl`` registers it."""
+
+
+def env_spec(map_name: str, settings: dict[str, Any] | None = None) -> gym.envs.registration.EnvSpec:
+    """The Gymnasium spec of the env :func:`make_env` builds from ``map_name`` and ``settings``.
+
+    Datasets store it, so that Minari's ``recover_environment`` rebuilds the collection's env.
+
+    :param map_name: a built-in map name.
+    :param settings: as for :func:`make_env`.
+    """
+    kwargs: dict[str, Any] = {key: settings[key] for key in ENV_SETTINGS if settings and key in settings}
+    return gym.envs.registration.EnvSpec(
+        id=ENV_ID,
+        entry_point=f"{ActiveSlamEnv.__module__}:{ActiveSlamEnv.__name__}",
+        max_episode_steps=int(kwargs.get("max_steps", 200)),
+        kwargs={"map_name": map_name, **kwargs},
+    )
 
 
 def make_env(map_name: str | MapSpec | Path, settings: dict[str, Any] | None = None, **overrides: Any) -> ActiveSlamEnv:

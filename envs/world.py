@@ -10,13 +10,40 @@ Camera poses ``T_wc`` are camera-to-world with OpenCV camera axes (x right, y do
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
+import sys
+from types import ModuleType
 
 import numpy as np
-import pybullet
 
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.textures import TEXTURES, texture_path
+
+
+def _quiet_import(name: str) -> ModuleType:
+    """Import ``name`` with file descriptors 1 and 2 muted: pybullet prints its build date from C on import.
+
+    An import error still surfaces, as the exception raised here.
+    """
+    if name in sys.modules:
+        return sys.modules[name]
+    sys.stdout.flush()
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 1)
+            os.dup2(null.fileno(), 2)
+        return importlib.import_module(name)
+    finally:
+        for fd, copy in zip((1, 2), saved):
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+pybullet = _quiet_import("pybullet")
 
 CAMERA_HEIGHT_M = 0.45
 """Camera height above the floor: a Kinect on a TurtleBot."""

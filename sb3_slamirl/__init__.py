@@ -18,9 +18,10 @@ if TYPE_CHECKING:
 __version__ = "0.1.0"
 __all__ = ["FEATURE_NAMES", "TabularQ", "__version__", "expert_reward", "step_features"]
 
-ENV_ID = "sb3_slamirl/ActiveSlam-v0"
+ENV_ID = "sb3_slamirl/ActiveSlam-v0"  # sb3_slamirl.envs.active_slam.ENV_ID; a literal keeps this import cheap
 if ENV_ID not in gymnasium.registry:
-    gymnasium.register(ENV_ID, entry_point="sb3_slamirl.envs.active_slam:ActiveSlamEnv")
+    # The env truncates at its own ``max_steps`` (200 by default); the spec says so too, for wrappers and Minari.
+    gymnasium.register(ENV_ID, entry_point="sb3_slamirl.envs.active_slam:ActiveSlamEnv", max_episode_steps=200)
 
 
 def __getattr__(name: str) -> Any:

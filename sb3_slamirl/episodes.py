@@ -16,12 +16,17 @@ With ``workers=1`` every job runs in this process, on envs this process keeps.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import hashlib
 import io
 import json
 import multiprocessing
 import os
 import pickle
+import signal
+import sys
+import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from concurrent import futures
 from typing import Any
@@ -89,7 +94,11 @@ def close_envs() -> None:
     _ENVS.clear()
 
 
-def _init_worker() -> None:
+_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _init_worker(parent: int) -> None:
+    _stop_with(parent)
     # Workers share the machine's cores; each should not also spawn a thread per core.
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import cv2
@@ -97,6 +106,27 @@ def _init_worker() -> None:
 
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
+
+
+def _stop_with(parent: int) -> None:
+    """End this worker as soon as process ``parent`` is gone, so that a killed run writes nothing more.
+
+    A parent killed with SIGKILL runs no cleanup, and a worker blocked on its job queue would live on.
+    On Linux the kernel kills the worker with its parent (``PR_SET_PDEATHSIG``); a watcher thread
+    covers other systems and a parent that died before this ran (the worker is then re-parented).
+    """
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    if os.getppid() != parent:
+        os._exit(1)
+    threading.Thread(target=watch, name="stop-with-parent", daemon=True).start()
 
 
 class EpisodePool:
@@ -115,18 +145,30 @@ class EpisodePool:
         self._pool: futures.ProcessPoolExecutor | None = None
         if workers > 1:
             context = multiprocessing.get_context("spawn")  # a forked pybullet client is not safe to use
-            self._pool = futures.ProcessPoolExecutor(workers, mp_context=context, initializer=_init_worker)
+            self._pool = futures.ProcessPoolExecutor(
+                workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
+            )
 
     def __enter__(self) -> EpisodePool:
         return self
 
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: Any) -> None:
+        self.close(abort=exc_type is not None)
 
-    def close(self) -> None:
-        """Stop the workers, or close the in-process envs."""
+    def close(self, abort: bool = False) -> None:
+        """Stop the workers, or close the in-process envs.
+
+        :param abort: stop running jobs too (an error or Ctrl-C ends the run: waiting for episodes
+            whose results nobody will read only delays the exit); jobs that finished are kept.
+        """
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            processes = list((self._pool._processes or {}).values())  # the executor has no public handle
+            self._pool.shutdown(wait=not abort, cancel_futures=True)
+            if abort:
+                for process in processes:
+                    process.terminate()
+                for process in processes:
+                    process.join(timeout=5)
             self._pool = None
         else:
             close_envs()

@@ -24,6 +24,7 @@ on the same seeds (``survival.json``).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,10 +32,10 @@ from typing import Any
 import numpy as np
 
 from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EXPERT, collection_config, resolve_dataset
-from sb3_slamirl.envs import make_env
+from sb3_slamirl.envs import ENV_SETTINGS, make_env
 from sb3_slamirl.episodes import EpisodePool, spread
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FAILURE_MODELS, expert_reward_from_features
-from sb3_slamirl.io import atomic_path, write_json
+from sb3_slamirl.io import write_json, write_together
 from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, pool_expectations
 from sb3_slamirl.irl.learners import offline_dqn
 
@@ -193,6 +194,10 @@ def train_expert(config: ExpertConfig) -> Path:
         env_config = {**env_config, "max_steps": config.max_steps}
     print(f"{len(data)} transitions in {data.n_episodes} episodes from {dataset_dir}")
 
+    # The env settings travel with every artefact, so that later stages can refuse a mismatch.
+    settings = {key: env_config[key] for key in ENV_SETTINGS if key in env_config}
+    # Written together at the end, once complete: a failing run leaves an earlier expert as it was.
+    writers: dict[str, Callable[[Path], None]] = {}
     env = make_env(maps[0], env_config)
     try:
         if config.algo == "tabular":
@@ -210,18 +215,17 @@ def train_expert(config: ExpertConfig) -> Path:
                 f"TabularQ: {report.n_sweeps} sweeps in {report.seconds:.3f} s, "
                 f"{int(report.filled.sum())} of {report.filled.size} entries filled by SGD"
             )
-            write_json(
-                out / "offline_report.json",
-                {
-                    "n_transitions": report.n_transitions,
-                    "n_sweeps": report.n_sweeps,
-                    "max_change": report.max_change,
-                    "seconds": report.seconds,
-                    "failure": config.failure,
-                    "filled_entries": report.filled_entries,
-                    "visits": report.visits,
-                },
-            )
+            offline = {
+                "n_transitions": report.n_transitions,
+                "n_sweeps": report.n_sweeps,
+                "max_change": report.max_change,
+                "seconds": report.seconds,
+                "failure": config.failure,
+                "env": settings,
+                "filled_entries": report.filled_entries,
+                "visits": report.visits,
+            }
+            writers["offline_report.json"] = lambda path: write_json(path, offline)
         else:
             model = learn_dqn_expert(
                 data,
@@ -234,30 +238,22 @@ def train_expert(config: ExpertConfig) -> Path:
             )
     finally:
         env.close()
-    out.mkdir(parents=True, exist_ok=True)
-    model_path = out / "expert.zip"
-    if config.algo == "tabular":
-        model.save(model_path)
-    else:
-        with atomic_path(model_path) as tmp:
-            model.save(tmp)
-    print(f"expert model -> {model_path}")
+    writers["expert.zip"] = model.save
 
     if config.episodes > 0:
         args = (env_config, maps, config.episodes, config.gamma, config.seed, config.workers)
         mu, episode_maps, seeds = measure(model, *args)
-        write_json(
-            out / "mu_expert.json",
-            {
-                **mu.to_dict(),
-                "gamma": config.gamma,
-                "algo": config.algo,
-                # the DQN expert's buffer ends the return at failure; slamirl irl learns with the same model
-                "failure": config.failure if config.algo == "tabular" else "terminal",
-                "maps": episode_maps,
-                "seeds": seeds,
-            },
-        )
+        mu_expert = {
+            **mu.to_dict(),
+            "gamma": config.gamma,
+            "algo": config.algo,
+            # the DQN expert's buffer ends the return at failure; slamirl irl learns with the same model
+            "failure": config.failure if config.algo == "tabular" else "terminal",
+            "env": settings,
+            "maps": episode_maps,
+            "seeds": seeds,
+        }
+        writers["mu_expert.json"] = lambda path: write_json(path, mu_expert)
         print(f"mu_E = {np.round(mu.mu, 4).tolist()}; median steps to failure {np.median(mu.lengths):.1f}")
         if config.compare_random:
             from sb3_slamirl.survival import Survival, write_survival
@@ -268,10 +264,21 @@ def train_expert(config: ExpertConfig) -> Path:
                 Survival("expert", mu.lengths, mu.terminated, episode_maps, seeds),
                 Survival("random", mu_random.lengths, mu_random.terminated, episode_maps, seeds),
             ]
-            summaries = write_survival(out / "survival.json", env_config, maps, agents, seed=config.seed)
-            print(
-                f"median steps to SLAM failure over seeds {seeds[0]}..{seeds[-1]}: "
-                + ", ".join(f"{s['agent']} {s['median']:.1f}" for s in summaries)
+            writers["survival.json"] = lambda path: summaries.extend(
+                write_survival(path, env_config, maps, agents, seed=config.seed)
             )
+    summaries: list[dict[str, Any]] = []
+    write_together(out, writers, remove=_stale(writers))
+    print(f"expert model -> {out / 'expert.zip'}")
+    if summaries:
+        print(
+            f"median steps to SLAM failure over seeds {seeds[0]}..{seeds[-1]}: "
+            + ", ".join(f"{s['agent']} {s['median']:.1f}" for s in summaries)
+        )
     print(f"done in {time.perf_counter() - start:.1f} s -> {out}")
     return out
+
+
+def _stale(written: dict[str, Any]) -> list[str]:
+    """The files of an earlier expert in the same folder that the ones ``written`` no longer match."""
+    return [name for name in ("offline_report.json", "mu_expert.json", "survival.json") if name not in written]

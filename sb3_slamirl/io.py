@@ -5,12 +5,15 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from sb3_slamirl.errors import ArtifactError, MissingArtifactError
 
 
 @contextlib.contextmanager
@@ -33,6 +36,35 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+def write_together(
+    folder: str | os.PathLike, writers: Mapping[str, Callable[[Path], None]], remove: Sequence[str] = ()
+) -> None:
+    """Write files that belong together (a model and its μ) into ``folder`` only once all are complete.
+
+    Each writer fills its file in a staging folder beside ``folder``; a writer that raises leaves
+    ``folder`` as it was. Then the files are renamed into place, and the files named in ``remove``,
+    which would no longer match them, are deleted.
+
+    :param folder: the destination, created if missing.
+    :param writers: file name → function writing that file at the path it is given.
+    :param remove: names of files in ``folder`` that the new ones make stale.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        for name, write in writers.items():
+            write(staging / name)
+        folder.mkdir(exist_ok=True)
+        for name in writers:
+            os.chmod(staging / name, 0o666 & ~_umask())
+            os.replace(staging / name, folder / name)
+        for name in remove:
+            (folder / name).unlink(missing_ok=True)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -49,14 +81,16 @@ def read_json(path: str | os.PathLike, what: str = "file") -> Any:
     """Read JSON, raising a clear error when the file is missing or corrupt.
 
     :param what: a description used in error messages, e.g. ``"IRL checkpoint"``.
+    :raises MissingArtifactError: no file there.
+    :raises ArtifactError: a file that is not JSON (e.g. truncated by a kill).
     """
     path = Path(path)
     if not path.is_file():
-        raise FileNotFoundError(f"{what} not found: {path}")
+        raise MissingArtifactError(f"{what} not found: {path}")
     try:
         return json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as err:
-        raise ValueError(f"{what} {path} is corrupt (not valid JSON): {err}") from err
+        raise ArtifactError(f"{what} {path} is corrupt (not valid JSON): {err}") from err
 
 
 def readable(*paths: str | os.PathLike) -> bool:

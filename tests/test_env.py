@@ -29,7 +29,7 @@ def test_both_checkers_pass_on_every_map(map_name):
 
 
 def test_dict_observation_adds_the_image_and_passes_the_checkers():
-    env = ActiveSlamEnv("map1", observation="dict", max_steps=5, **SMALL)
+    env = ActiveSlamEnv("map1", observation="dict", max_steps=5, render_mode="rgb_array", **SMALL)
     sb3_check_env(env)
     obs, _ = env.reset(seed=0)
     assert obs["image"].shape == (120, 160, 3) and obs["image"].dtype == np.uint8

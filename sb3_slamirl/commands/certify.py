@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import inspect
-import sys
 import time
 from pathlib import Path
 
-from sb3_slamirl.navigation.certify import certification_markdown, certify
+from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.checks import count, map_ref, natural, non_negative, out_dir, pixels
+from sb3_slamirl.navigation.certify import CERTIFY_PLANNERS, certification_markdown, certify
 
 _DEFAULTS = {name: p.default for name, p in inspect.signature(certify).parameters.items()}  # written once, there
 
@@ -19,17 +20,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     :param parser: the subcommand's parser.
     """
     d = _DEFAULTS
-    parser.add_argument("--maps", nargs="+", default=list(d["maps"]), help="map names or .json/.py map files")
-    parser.add_argument("--planners", nargs="+", default=list(d["planners"]), help="oracle and/or regular")
-    parser.add_argument("--runs", type=int, default=d["runs"], help="runs per map and planner")
-    parser.add_argument("--seed", type=int, default=d["seed"], help="first run's seed (start jitter, actuation noise)")
-    parser.add_argument("--workers", type=int, default=d["workers"], help="processes running the runs")
     parser.add_argument(
-        "--actuation-noise", type=float, default=d["actuation_noise"], help="the env's actuation noise σ"
+        "--maps", nargs="+", type=map_ref, default=list(d["maps"]), help="map names or .json/.py map files"
     )
-    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
-    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
-    parser.add_argument("--out", default=str(d["out"]), help="output folder (runs are reused from it)")
+    parser.add_argument("--planners", nargs="+", choices=CERTIFY_PLANNERS, default=list(d["planners"]), help="planners")
+    parser.add_argument("--runs", type=count, default=d["runs"], help="runs per map and planner")
+    parser.add_argument(
+        "--seed", type=natural, default=d["seed"], help="first run's seed (start jitter, actuation noise)"
+    )
+    parser.add_argument("--workers", type=count, default=d["workers"], help="processes running the runs")
+    parser.add_argument(
+        "--actuation-noise", type=non_negative, default=d["actuation_noise"], help="the env's actuation noise σ"
+    )
+    parser.add_argument("--width", type=pixels, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=pixels, default=None, help="camera image height (default: the env's)")
+    parser.add_argument("--out", type=out_dir, default=str(d["out"]), help="output folder (runs are reused from it)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,9 +55,8 @@ def run(args: argparse.Namespace) -> int:
             env_kwargs=env_kwargs,
             actuation_noise=args.actuation_noise,
         )
-    except (ValueError, FileNotFoundError) as err:
-        print(f"slamirl certify: error: {err}", file=sys.stderr)
-        return 2
+    except (ValueError, FileNotFoundError) as err:  # the planners' and maps' own refusals
+        return refuse("certify", err)
     print(certification_markdown(rows))
     print(f"written to {Path(args.out) / 'certification.md'} in {time.perf_counter() - start:.0f} s")
     return 0

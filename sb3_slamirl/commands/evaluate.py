@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_slamirl.commands import config_from_args
+from sb3_slamirl.commands import config_from_args, refuse
+from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_dataset
 from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
 
 
@@ -16,19 +17,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """
     d = EvaluateConfig()
     parser.add_argument("--agents", nargs="+", default=list(d.agents), choices=AGENTS, help="agents to compare")
-    parser.add_argument("--episodes", type=int, default=d.episodes, help="episodes per agent")
-    parser.add_argument("--maps", nargs="+", default=d.maps, help="maps cycled through (default: the collection's)")
-    parser.add_argument("--seed", type=int, default=d.seed, help="reset seed of episode 0 (default: unseen by collect)")
-    parser.add_argument("--expert", type=Path, default=d.expert, help="expert model (default: slamirl expert's)")
-    parser.add_argument("--irl", type=Path, default=d.irl, help="IRL agent model (default: slamirl irl's)")
+    parser.add_argument("--episodes", type=count, default=d.episodes, help="episodes per agent")
+    parser.add_argument(
+        "--maps", nargs="+", type=map_ref, default=d.maps, help="maps cycled through (default: the collection's)"
+    )
+    parser.add_argument(
+        "--seed", type=natural, default=d.seed, help="reset seed of episode 0 (default: unseen by collect)"
+    )
+    parser.add_argument(
+        "--expert", type=existing_file, default=d.expert, help="expert model (default: slamirl expert's)"
+    )
+    parser.add_argument("--irl", type=existing_file, default=d.irl, help="IRL agent model (default: slamirl irl's)")
     parser.add_argument("--data", type=Path, default=d.data, help="collection folder whose config.json sets the env")
     parser.add_argument(
-        "--max-steps", type=int, default=d.max_steps, help="step cap per episode (default: the collection's)"
+        "--max-steps", type=count, default=d.max_steps, help="step cap per episode (default: the collection's)"
     )
-    parser.add_argument("--out", type=Path, default=d.out, help="output folder")
-    parser.add_argument("--record", type=Path, default=d.record, help="write a rerun recording (.rrd) of every episode")
+    parser.add_argument("--out", type=out_dir, default=d.out, help="output folder")
     parser.add_argument(
-        "--workers", type=int, default=d.workers, help="processes running the episodes (not with --record)"
+        "--record", type=out_file, default=d.record, help="write a rerun recording (.rrd) of every episode"
+    )
+    parser.add_argument(
+        "--workers", type=count, default=d.workers, help="processes running the episodes (not with --record)"
     )
 
 
@@ -38,8 +47,8 @@ def run(args: argparse.Namespace) -> int:
     :param args: parsed arguments.
     """
     try:
+        require_dataset(args.data)  # the env's settings come from it: never fall back to defaults
         evaluate(config_from_args(EvaluateConfig, args))
     except (ValueError, FileNotFoundError) as err:
-        print(f"slamirl evaluate: error: {err}")
-        return 2
+        return refuse("evaluate", err)
     return 0

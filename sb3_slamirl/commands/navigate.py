@@ -4,11 +4,24 @@ from __future__ import annotations
 
 import argparse
 import inspect
+import math
 import time
 from pathlib import Path
 
 from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, load_model, load_threshold
-from sb3_slamirl.envs import TableOneDiscretizer
+from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.checks import (
+    count,
+    existing_file,
+    map_ref,
+    natural,
+    non_negative,
+    out_file,
+    pixels,
+    positive,
+    real,
+)
+from sb3_slamirl.envs import MAP_NAMES, TableOneDiscretizer
 from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.path import UnreachableGoalError
 from sb3_slamirl.navigation.run import PLANNERS, POSE_SOURCES, navigate
@@ -22,36 +35,47 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     :param parser: the subcommand's parser.
     """
     d = _DEFAULTS
-    parser.add_argument("--map", default="map1", help="map1 to map4, another built-in map, or a .json/.py map file")
-    parser.add_argument("--planner", default=d["planner"], help=f"one of {', '.join(PLANNERS)}")
     parser.add_argument(
-        "--seed", type=int, default=d["seed"], help="reset seed of the env (start jitter, actuation noise)"
+        "--map", type=map_ref, default="map1", help=f"one of {', '.join(MAP_NAMES)}, or a .json/.py map file"
     )
-    parser.add_argument("--runs", type=int, default=1, help="runs with seeds --seed, --seed + 1, ...; prints runs/min")
-    parser.add_argument("--model", default=None, help="TabularQ model of the rl/irl planner (default: logs/...)")
-    parser.add_argument("--threshold", type=float, default=None, help="Q threshold; default: chosen on --data")
+    parser.add_argument("--planner", choices=PLANNERS, default=d["planner"], help="the planner")
+    parser.add_argument(
+        "--seed", type=natural, default=d["seed"], help="reset seed of the env (start jitter, actuation noise)"
+    )
+    parser.add_argument(
+        "--runs", type=count, default=1, help="runs with seeds --seed, --seed + 1, ...; prints runs/min"
+    )
+    parser.add_argument(
+        "--model", type=existing_file, default=None, help="TabularQ model of the rl/irl planner (default: logs/...)"
+    )
+    parser.add_argument(
+        "--threshold", type=real(-math.inf), default=None, help="Q threshold; default: chosen on --data"
+    )
     parser.add_argument("--data", default=None, help=f"slamirl collect's folder (default: {DEFAULT_DATA})")
     parser.add_argument("--goal", default=d["goal"], help="named goal of the map")
-    parser.add_argument("--goal-radius", type=float, default=d["goal_radius"], help="success radius, metres")
-    parser.add_argument("--max-steps", type=int, default=None, help="step cap (default: 3 × path length + 20)")
+    parser.add_argument("--goal-radius", type=positive, default=d["goal_radius"], help="success radius, metres")
+    parser.add_argument("--max-steps", type=count, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")
     parser.add_argument(
-        "--actuation-noise", type=float, default=d["actuation_noise"], help="the env's actuation noise σ"
+        "--actuation-noise", type=non_negative, default=d["actuation_noise"], help="the env's actuation noise σ"
     )
     parser.add_argument(
         "--start-jitter",
-        type=float,
+        type=non_negative,
         nargs=2,
         default=d["start_jitter"],
         metavar=("METRES", "DEGREES"),
         help="the start moves by up to this much, drawn from the seed (0 0: exactly at the named start)",
     )
-    parser.add_argument("--width", type=int, default=None, help="camera image width (default: the env's)")
-    parser.add_argument("--height", type=int, default=None, help="camera image height (default: the env's)")
+    parser.add_argument("--width", type=pixels, default=None, help="camera image width (default: the env's)")
+    parser.add_argument("--height", type=pixels, default=None, help="camera image height (default: the env's)")
     parser.add_argument(
-        "--record", default=None, help="write a rerun recording (.rrd) and a top-down PNG (per seed with --runs)"
+        "--record",
+        type=out_file,
+        default=None,
+        help="write a rerun recording (.rrd) and a top-down PNG (per seed with --runs)",
     )
-    parser.add_argument("--json", default=None, help="also write the result as JSON here")
+    parser.add_argument("--json", type=out_file, default=None, help="also write the result as JSON here")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -59,9 +83,6 @@ def run(args: argparse.Namespace) -> int:
 
     :param args: parsed arguments.
     """
-    if args.runs < 1:
-        print(f"slamirl navigate: error: --runs must be at least 1, got {args.runs}")
-        return 2
     env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
     results = []
     start = time.perf_counter()
@@ -71,7 +92,7 @@ def run(args: argparse.Namespace) -> int:
             # Once for all runs: loading the model and choosing the threshold cost more than a decision.
             model = load_model(args.planner, model)
             if threshold is None:
-                choice = load_threshold(model, TableOneDiscretizer(), args.data)
+                choice = load_threshold(model, model.discretizer or TableOneDiscretizer(), args.data)
                 threshold = choice.threshold
                 print(
                     f"threshold {choice.threshold:.3f} on {choice.n_transitions} training transitions: "
@@ -107,8 +128,7 @@ def run(args: argparse.Namespace) -> int:
                 flush=True,
             )
     except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
-        print(f"slamirl navigate: error: {err}")
-        return 2
+        return refuse("navigate", err)
     if args.runs > 1:
         minutes = (time.perf_counter() - start) / 60.0
         print(

@@ -6,13 +6,17 @@ import argparse
 from dataclasses import asdict
 from pathlib import Path
 
+from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.checks import count, natural, out_dir
 from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import DEFAULT_WORKERS, PROFILES, Profile, Reproduction, check_profile
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``slamirl reproduce``."""
-    parser.add_argument("--out", type=Path, default=Path("logs/reproduce"), help="output folder (resumed if present)")
+    parser.add_argument(
+        "--out", type=out_dir, default=Path("logs/reproduce"), help="output folder (resumed if present)"
+    )
     parser.add_argument(
         "--profile",
         choices=tuple(PROFILES),
@@ -22,10 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")
     parser.add_argument(
-        "--workers", type=int, default=DEFAULT_WORKERS, help="processes running episodes in every stage"
+        "--workers", type=count, default=DEFAULT_WORKERS, help="processes running episodes in every stage"
     )
-    parser.add_argument("--seed", type=int, default=0, help="base seed of every stage")
-    parser.add_argument("--nav-runs", type=int, default=None, help="runs per map and planner (default: the profile's)")
+    parser.add_argument("--seed", type=natural, default=0, help="base seed of every stage")
+    parser.add_argument(
+        "--nav-runs", type=count, default=None, help="runs per map and planner (default: the profile's)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -33,10 +39,11 @@ def run(args: argparse.Namespace) -> int:
     label = "quick" if args.quick else args.profile
     profile = PROFILES[label]
     if args.nav_runs is not None:
-        if args.nav_runs < 1:
-            raise ValueError(f"--nav-runs must be at least 1, got {args.nav_runs}")
         profile = Profile(**{**asdict(profile), "nav_runs": args.nav_runs})
-    check_profile(args.out, profile)
+    try:
+        check_profile(args.out, profile)
+    except ValueError as err:
+        return refuse("reproduce", err)
     reproduction = Reproduction(args.out, profile, workers=args.workers, seed=args.seed, label=label)
     report = write_report(reproduction, reproduction.run())
     print(f"report -> {report}")

@@ -16,8 +16,11 @@ from __future__ import annotations
 
 import os
 import re
+import shutil
 import time
 import warnings
+import zipfile
+import zlib
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,14 +30,18 @@ import numpy as np
 
 from sb3_slamirl.data.dataset import INFO_FIELDS, EpisodeRecord, TransitionDataset, write_minari
 from sb3_slamirl.envs import MAP_NAMES, PAPER_MAPS, make_env
+from sb3_slamirl.envs.active_slam import env_spec
+from sb3_slamirl.envs.world import MAX_RESOLUTION, MIN_RESOLUTION
 from sb3_slamirl.episodes import EpisodePool, cached_env
+from sb3_slamirl.errors import (
+    ArtifactError,
+    CollectionError,
+    InvalidSettingError,
+    TrackerInitError,
+    settings_mismatch,
+)
 from sb3_slamirl.io import read_json, write_json, write_npz
 from sb3_slamirl.slam.types import TrackingState
-
-
-class CollectionError(RuntimeError):
-    """The collection cannot make progress (e.g. the tracker never initialises)."""
-
 
 MAX_FAILED_RESETS = 20
 """Consecutive resets without tracker initialisation after which collection gives up."""
@@ -63,6 +70,31 @@ class CollectConfig:
     frames_per_step: int = 4
     actuation_noise: float = 0.0
 
+    def validate(self) -> None:
+        """Refuse settings no env can be built from, before anything is written.
+
+        :raises InvalidSettingError: naming the first bad setting and what was expected.
+        """
+        unknown = [m for m in self.maps if m not in MAP_NAMES]
+        if unknown or not self.maps:
+            raise InvalidSettingError(f"maps {list(self.maps)}: expected names among {list(MAP_NAMES)}")
+        checks = [
+            ("seed", self.seed, 0, None),
+            ("width", self.width, MIN_RESOLUTION, MAX_RESOLUTION),
+            ("height", self.height, MIN_RESOLUTION, MAX_RESOLUTION),
+            ("max_steps", self.max_steps, 1, None),
+            ("frames_per_step", self.frames_per_step, 1, None),
+        ]
+        for name, value, low, high in checks:
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise InvalidSettingError(f"{name} {value!r}: expected an integer")
+            if value < low or (high is not None and value > high):
+                raise InvalidSettingError(
+                    f"{name} {value}: expected at least {low}" + (f", at most {high}" if high else "")
+                )
+        if not (np.isfinite(self.actuation_noise) and self.actuation_noise >= 0):
+            raise InvalidSettingError(f"actuation_noise {self.actuation_noise}: expected a finite number >= 0")
+
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
         return {**self.__dict__, "maps": list(self.maps)}
@@ -78,7 +110,7 @@ def record_episode(env: Any, seed: int, map_name: str) -> EpisodeRecord:
     :param env: an ``ActiveSlamEnv`` (reset here with ``seed``).
     :param seed: seed of the reset and of the action draws.
     :param map_name: recorded with the episode.
-    :raises RuntimeError: the env could not initialise the tracker at reset.
+    :raises TrackerInitError: the env could not initialise the tracker at reset.
     """
     rng = np.random.default_rng(seed)
     obs, info = env.reset(seed=seed)
@@ -127,7 +159,7 @@ def _record_chunk(
         warnings.simplefilter("ignore")
         try:
             record = record_episode(cached_env(settings, map_name, make_env), seed, map_name)
-        except RuntimeError as err:  # the tracker did not initialise: skip this seed for good
+        except TrackerInitError as err:  # skip this seed for good
             write_json(
                 Path(chunk_dir) / f"ep_{episode:06d}.skip.json", {"seed": seed, "map": map_name, "error": str(err)}
             )
@@ -153,12 +185,25 @@ def scan_chunks(chunk_dir: Path) -> dict[int, int]:
             lengths[episode] = 0
             continue
         try:
+            # Read it whole: a chunk cut short by a kill may still list its arrays, yet not decompress.
             with np.load(path) as chunk:
-                lengths[episode] = int(chunk["actions"].shape[0])
-        except (OSError, ValueError, KeyError) as err:
+                lengths[episode] = len(EpisodeRecord.from_arrays(chunk, source=str(path)))
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error) as err:
             warnings.warn(f"removing unreadable chunk {path} ({err}); its episode is recorded again", stacklevel=2)
             path.unlink()
     return lengths
+
+
+def remove_temporaries(out: Path) -> None:
+    """Remove what a killed write left: chunk files and dataset folders that were never renamed into place.
+
+    :param out: the collection folder; only one run may use it at a time.
+    """
+    for path in [*(out / "chunks").glob(".ep_*.tmp*"), *out.glob(".dataset.*")]:
+        if path.is_dir():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            path.unlink(missing_ok=True)
 
 
 def contiguous_steps(lengths: dict[int, int]) -> tuple[int, int]:
@@ -189,27 +234,31 @@ def collect(
     :param workers: processes recording episodes in parallel.
     :param progress_bar: show a tqdm bar.
     :return: the summary also written to ``summary.json``.
-    :raises ValueError: ``out`` holds a collection made with other settings.
+    :raises InvalidSettingError: a count below 1 or a setting no env can be built from.
+    :raises SettingsMismatchError: ``out`` holds a collection made with other settings.
     """
-    if n_transitions < 1 or workers < 1:
-        raise ValueError(f"n_transitions and workers must be at least 1, got {n_transitions} and {workers}")
+    for name, value in (("n_transitions", n_transitions), ("workers", workers)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise InvalidSettingError(f"{name} {value!r}: expected an integer >= 1")
     out = Path(out)
     chunk_dir = out / "chunks"
     config_path = out / "config.json"
     if config_path.exists():
         saved = _read_config(config_path)
         if config is not None and config != saved:
-            raise ValueError(
-                f"{out} holds a collection made with other settings ({saved.to_dict()}); "
-                "resume it with the same settings or use another --out"
+            raise settings_mismatch(
+                f"the collection in {out}",
+                saved.to_dict(),
+                "this run",
+                config.to_dict(),
+                "resume it with the same settings or use another --out",
             )
         config = saved
     config = config or CollectConfig()
-    unknown = [m for m in config.maps if m not in MAP_NAMES]
-    if unknown or not config.maps:
-        raise ValueError(f"unknown maps {unknown or config.maps}; valid choices: {list(MAP_NAMES)}")
+    config.validate()  # before config.json exists: a refused run must not claim the folder
     write_json(config_path, config.to_dict())
     chunk_dir.mkdir(parents=True, exist_ok=True)
+    remove_temporaries(out)
 
     lengths = scan_chunks(chunk_dir)
     resumed_steps = contiguous_steps(lengths)[0]
@@ -284,7 +333,7 @@ def consolidate(out: str | os.PathLike, n_transitions: int) -> TransitionDataset
     lengths = scan_chunks(out / "chunks")
     total, k = contiguous_steps(lengths)
     if total < n_transitions:
-        raise ValueError(f"{out} holds {total} contiguous transitions, fewer than {n_transitions}: collect more")
+        raise ArtifactError(f"{out} holds {total} contiguous transitions, fewer than {n_transitions}: collect more")
     episodes, kept = [], 0
     for e in range(k):
         if kept >= n_transitions:
@@ -303,7 +352,14 @@ def consolidate(out: str | os.PathLike, n_transitions: int) -> TransitionDataset
         observation_space, action_space = env.observation_space, env.action_space
     finally:
         env.close()
-    write_minari(out / "dataset", episodes, observation_space, action_space, {"collect": config.to_dict()})
+    write_minari(
+        out / "dataset",
+        episodes,
+        observation_space,
+        action_space,
+        {"collect": config.to_dict()},
+        env_spec=env_spec(config.maps[0], config.env_settings()),
+    )
     return TransitionDataset.from_episodes(episodes)
 
 
@@ -312,7 +368,7 @@ def _read_config(path: Path) -> CollectConfig:
     try:
         return CollectConfig(**{**raw, "maps": tuple(raw["maps"])})
     except (TypeError, KeyError) as err:
-        raise ValueError(f"collection config {path} is not of this version: {err}") from err
+        raise ArtifactError(f"collection config {path} is not of this version: {err}") from err
 
 
 def _progress(enabled: bool, total: int, initial: int) -> Any:

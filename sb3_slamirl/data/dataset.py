@@ -27,6 +27,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_slamirl.errors import ArtifactError, MissingArtifactError
 from sb3_slamirl.features import FEATURE_NAMES
 
 SCHEMA_VERSION = 1
@@ -124,7 +125,7 @@ class EpisodeRecord:
         ]
         missing = [k for k in needed if k not in arrays]
         if missing:
-            raise ValueError(f"{source} lacks {', '.join(missing)}")
+            raise ArtifactError(f"{source} lacks {', '.join(missing)}")
         record = cls(
             observations=np.asarray(arrays["observations"]),
             actions=np.asarray(arrays["actions"]),
@@ -139,23 +140,23 @@ class EpisodeRecord:
         return record
 
     def validate(self, source: str = "episode") -> None:
-        """Check lengths, shapes and finiteness; raise ``ValueError`` naming the first problem."""
+        """Check lengths, shapes and finiteness; raise an ``ArtifactError`` naming the first problem."""
         n = len(self.actions)
         if n == 0:
-            raise ValueError(f"{source} has no steps")
+            raise ArtifactError(f"{source} has no steps")
         for name in ("rewards", "terminations", "truncations"):
             if len(getattr(self, name)) != n:
-                raise ValueError(f"{source}: {name} has {len(getattr(self, name))} rows for {n} actions")
+                raise ArtifactError(f"{source}: {name} has {len(getattr(self, name))} rows for {n} actions")
         if len(self.observations) != n + 1:
-            raise ValueError(f"{source}: {len(self.observations)} observations for {n} steps (expected {n + 1})")
+            raise ArtifactError(f"{source}: {len(self.observations)} observations for {n} steps (expected {n + 1})")
         for key, (shape, _) in INFO_FIELDS.items():
             value = self.infos[key]
             if value.shape != (n + 1, *shape):
-                raise ValueError(f"{source}: info {key!r} has shape {value.shape}, expected {(n + 1, *shape)}")
+                raise ArtifactError(f"{source}: info {key!r} has shape {value.shape}, expected {(n + 1, *shape)}")
         if not np.all(np.isfinite(self.infos["features"])) or not np.all(np.isfinite(self.observations)):
-            raise ValueError(f"{source}: features or observations contain NaN or inf")
+            raise ArtifactError(f"{source}: features or observations contain NaN or inf")
         if self.terminations[:-1].any() or self.truncations[:-1].any():
-            raise ValueError(f"{source}: the episode ends before its last step")
+            raise ArtifactError(f"{source}: the episode ends before its last step")
 
 
 @dataclass
@@ -259,6 +260,7 @@ def write_minari(
     observation_space: gym.Space,
     action_space: gym.Space,
     metadata: dict[str, Any] | None = None,
+    env_spec: gym.envs.registration.EnvSpec | None = None,
 ) -> Path:
     """Write episodes as a Minari dataset folder, atomically (built beside ``path``, then renamed).
 
@@ -267,6 +269,7 @@ def write_minari(
     :param observation_space: the env's observation space.
     :param action_space: the env's action space.
     :param metadata: extra JSON-serialisable metadata (e.g. how the data was collected).
+    :param env_spec: the env's Gymnasium spec, for Minari's ``recover_environment``.
     :return: the dataset folder.
     """
     from minari.data_collector import EpisodeBuffer
@@ -278,7 +281,7 @@ def write_minari(
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
     try:
-        storage = MinariStorage.new(tmp, observation_space, action_space, data_format="arrow")
+        storage = MinariStorage.new(tmp, observation_space, action_space, env_spec=env_spec, data_format="arrow")
         buffers = [
             EpisodeBuffer(
                 id=i,
@@ -335,25 +338,34 @@ def _minari_dataset_version() -> str:
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     """The collection metadata a dataset was written with (see :func:`write_minari`).
 
-    :param path: the dataset folder.
+    :param path: the dataset folder, or ``slamirl collect``'s folder holding it.
     """
-    return json.loads(_open_checked(Path(path))._data.metadata.get("sb3_slamirl", "{}"))
+    return json.loads(_open_checked(dataset_folder(path))._data.metadata.get("sb3_slamirl", "{}"))
+
+
+def dataset_folder(path: str | os.PathLike) -> Path:
+    """The Minari dataset folder: ``path`` itself or ``path/dataset`` (the folder ``slamirl collect`` writes).
+
+    :param path: either folder.
+    """
+    path = Path(path)
+    return path / "dataset" if (path / "dataset").is_dir() else path
 
 
 def _open_checked(path: Path) -> Any:
     from minari.dataset.minari_dataset import MinariDataset
 
     if not path.exists():
-        raise FileNotFoundError(f"transition dataset not found: {path} (run `slamirl collect` first)")
+        raise MissingArtifactError(f"transition dataset not found: {path} (run `slamirl collect` first)")
     if not (path / "metadata.json").is_file():
-        raise ValueError(f"{path} is not a Minari dataset (no metadata.json); was collection interrupted?")
+        raise ArtifactError(f"{path} is not a Minari dataset (no metadata.json); was collection interrupted?")
     try:
         dataset = MinariDataset(path)
     except (ValueError, KeyError, json.JSONDecodeError, TypeError, OSError) as err:
-        raise ValueError(f"transition dataset {path} is corrupt: {err}") from err
+        raise ArtifactError(f"transition dataset {path} is corrupt: {err}") from err
     schema = dataset._data.metadata.get("sb3_slamirl_schema")
     if schema != SCHEMA_VERSION:
-        raise ValueError(
+        raise ArtifactError(
             f"{path} is not an sb3-slamirl transition dataset of schema {SCHEMA_VERSION} "
             f"(found schema {schema!r}); collect it again with `slamirl collect`"
         )
@@ -363,29 +375,29 @@ def _open_checked(path: Path) -> Any:
 def load_episodes(path: str | os.PathLike) -> list[EpisodeRecord]:
     """Read and validate every episode of a dataset written by :func:`write_minari`.
 
-    :param path: the dataset folder.
-    :raises FileNotFoundError: no dataset there.
-    :raises ValueError: the folder is corrupt or not of this schema, naming what is wrong.
+    :param path: the dataset folder, or ``slamirl collect``'s folder holding it.
+    :raises MissingArtifactError: no dataset there.
+    :raises ArtifactError: the folder is corrupt or not of this schema, naming what is wrong.
     """
-    path = Path(path)
+    path = dataset_folder(path)
     dataset = _open_checked(path)
     storage = dataset._data
     if storage.total_episodes == 0:
-        raise ValueError(f"transition dataset {path} has no episodes")
+        raise ArtifactError(f"transition dataset {path} has no episodes")
     ids = list(range(storage.total_episodes))
     try:
         meta = list(storage.get_episode_metadata(ids))
         raw = list(storage.get_episodes(ids))
     except Exception as err:  # arrow raises many types for damaged files; all mean the same here
-        raise ValueError(f"transition dataset {path} is corrupt: {err}") from err
+        raise ArtifactError(f"transition dataset {path} is corrupt: {err}") from err
     episodes = []
     for ep_meta, ep in zip(meta, raw):
         source = f"{path} episode {ep['id']}"
         missing = [k for k in INFO_FIELDS if k not in ep["infos"]]
         if missing:
-            raise ValueError(f"{source} has no info {', '.join(map(repr, missing))}: wrong schema")
+            raise ArtifactError(f"{source} has no info {', '.join(map(repr, missing))}: wrong schema")
         if "seed" not in ep_meta or "map" not in (ep_meta.get("options") or {}):
-            raise ValueError(f"{source} lacks its seed or map in the episode metadata: wrong schema")
+            raise ArtifactError(f"{source} lacks its seed or map in the episode metadata: wrong schema")
         record = EpisodeRecord(
             observations=np.asarray(ep["observations"]),
             actions=np.asarray(ep["actions"]),
@@ -404,9 +416,10 @@ def load_episodes(path: str | os.PathLike) -> list[EpisodeRecord]:
 def load_transitions(path: str | os.PathLike) -> TransitionDataset:
     """Read a dataset written by ``slamirl collect`` as flat transitions.
 
-    :param path: the dataset folder (``logs/data/<name>/dataset`` by default).
-    :raises FileNotFoundError: no dataset there.
-    :raises ValueError: the folder is corrupt or not of this schema, naming what is wrong.
+    :param path: the dataset folder, or ``slamirl collect``'s folder holding it (``logs/data/random``
+        by default).
+    :raises MissingArtifactError: no dataset there.
+    :raises ArtifactError: the folder is corrupt or not of this schema, naming what is wrong.
     """
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)

@@ -1,0 +1,230 @@
+"""Every command fails cleanly: one-line refusals, untouched folders, no orphan workers, resume over damage."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sb3_slamirl.commands import main
+from sb3_slamirl.data import load_transitions
+from sb3_slamirl.data.collect import CollectConfig, collect
+from sb3_slamirl.data.dataset import TRANSITION_FIELDS
+
+SMALL = ["--width", "160", "--height", "120"]
+CONFIG = CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
+
+
+def tree_digest(folder: Path) -> dict[str, str]:
+    """Every file under ``folder`` (hidden ones too) with the SHA-256 of its bytes."""
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def collection(tmp_path_factory):
+    out = tmp_path_factory.mktemp("collection")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        collect(out, 12, CONFIG, progress_bar=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def expert_dir(collection, tmp_path_factory):
+    out = tmp_path_factory.mktemp("expert")
+    argv = ["expert", "--data", str(collection), "--out", str(out), "--episodes", "1", "--n-sweeps", "20"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(argv) == 0
+    return out
+
+
+def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[str]]]:
+    """``(what is wrong, argv)`` for every subcommand; ``OUT`` stands for the guarded output folder."""
+    not_a_folder = scratch / "a_file"
+    not_a_folder.write_text("x")
+    truncated_model = scratch / "truncated.zip"
+    truncated_model.write_bytes((expert / "expert.zip").read_bytes()[:200])
+    no_data = str(scratch / "nope")
+    return [
+        ("collect: zero width", ["collect", "--out", "OUT", "--width", "0"]),
+        ("collect: unknown map", ["collect", "--out", "OUT", "--maps", "map9"]),
+        ("collect: negative count", ["collect", "--out", "OUT", "-n", "-5"]),
+        ("collect: NaN noise", ["collect", "--out", "OUT", "--actuation-noise", "nan"]),
+        ("collect: no workers", ["collect", "--out", "OUT", "--workers", "0"]),
+        ("collect: other settings", ["collect", "--out", "OUT", "-n", "4", *SMALL, "--maps", "map2"]),
+        ("collect: out is a file", ["collect", "--out", str(not_a_folder)]),
+        ("expert: missing data", ["expert", "--data", no_data, "--out", "OUT"]),
+        ("expert: negative episodes", ["expert", "--data", str(data), "--out", "OUT", "--episodes", "-1"]),
+        ("expert: gamma 1", ["expert", "--data", str(data), "--out", "OUT", "--gamma", "1"]),
+        ("expert: inf exploration", ["expert", "--data", str(data), "--out", "OUT", "--exploration-rate", "inf"]),
+        ("expert: unknown algo", ["expert", "--data", str(data), "--out", "OUT", "--algo", "ppo"]),
+        ("irl: NaN epsilon", ["irl", "--expert", str(expert), "--data", str(data), "--out", "OUT", "--epsilon", "nan"]),
+        ("irl: missing expert", ["irl", "--expert", no_data, "--data", str(data), "--out", "OUT"]),
+        ("irl: missing data", ["irl", "--expert", str(expert), "--data", no_data, "--out", "OUT"]),
+        (
+            "irl: zero episodes",
+            ["irl", "--expert", str(expert), "--data", str(data), "--out", "OUT", "--episodes", "0"],
+        ),
+        ("evaluate: missing data", ["evaluate", "--data", no_data, "--out", "OUT"]),
+        ("evaluate: missing model", ["evaluate", "--data", str(data), "--out", "OUT", "--expert", no_data]),
+        ("evaluate: unknown map", ["evaluate", "--data", str(data), "--out", "OUT", "--maps", "atlantis"]),
+        ("navigate: infinite radius", ["navigate", "--goal-radius", "inf", "--json", "OUT/r.json"]),
+        ("navigate: negative radius", ["navigate", "--goal-radius", "-1", "--json", "OUT/r.json"]),
+        ("navigate: zero steps", ["navigate", "--max-steps", "0", "--json", "OUT/r.json"]),
+        ("navigate: json is a folder", ["navigate", "--json", "OUT"]),
+        ("navigate: unknown planner", ["navigate", "--planner", "teleport", "--json", "OUT/r.json"]),
+        (
+            "navigate: truncated model",
+            ["navigate", "--planner", "rl", "--model", str(truncated_model), "--json", "OUT/r.json"],
+        ),
+        ("certify: zero runs", ["certify", "--out", "OUT", "--runs", "0"]),
+        ("certify: unknown map", ["certify", "--out", "OUT", "--maps", "map9"]),
+        ("reproduce: negative seed", ["reproduce", "--out", "OUT", "--seed", "-1"]),
+        ("reproduce: zero nav runs", ["reproduce", "--out", "OUT", "--nav-runs", "0"]),
+        ("reproduce: other profile", ["reproduce", "--out", "OUT", "--profile", "full"]),
+    ]
+
+
+def test_bad_inputs_exit_2_with_one_line_and_leave_the_folder_as_it_was(collection, expert_dir, tmp_path, capsys):
+    cases = bad_inputs(collection, expert_dir, tmp_path)
+    assert {argv[0] for _, argv in cases} == {
+        "collect",
+        "expert",
+        "irl",
+        "evaluate",
+        "navigate",
+        "certify",
+        "reproduce",
+    }
+    for what, argv in cases:
+        out = tmp_path / f"out_{what.split(':')[0]}"
+        if not out.exists():  # a folder with what an earlier run left, which a refused run must not touch
+            out.mkdir()
+            (out / "config.json").write_text(json.dumps({**CONFIG.to_dict(), "maps": ["map1"]}))
+            (out / "profile.json").write_text(json.dumps({"transitions": 240}))
+            (out / "note.txt").write_text("kept")
+        before = tree_digest(out)
+        argv = [str(out) if a == "OUT" else a.replace("OUT/", f"{out}/") for a in argv]
+        try:
+            status = main(argv)
+        except SystemExit as stop:  # argparse's refusals
+            status = stop.code
+        captured = capsys.readouterr()
+        lines = captured.err.strip().splitlines()
+        assert status == 2, f"{what}: exit status {status}; stderr {captured.err!r}"
+        assert len(lines) == 1 and lines[0].startswith(f"slamirl {argv[0]}: error: "), f"{what}: {captured.err!r}"
+        assert tree_digest(out) == before, what
+
+
+def test_the_console_script_prints_one_line_and_no_banner(tmp_path):
+    run = subprocess.run(
+        [sys.executable, "-m", "sb3_slamirl.commands", "collect", "--out", str(tmp_path / "c"), "--width", "0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert run.returncode == 2 and run.stdout == "" and not (tmp_path / "c").exists()
+    assert run.stderr.splitlines() == [
+        "slamirl collect: error: argument --width: expected an integer in [32, 1920], got '0' "
+        "(see slamirl collect --help)"
+    ]
+    version = subprocess.run(
+        [sys.executable, "-m", "sb3_slamirl.commands", "--version"], capture_output=True, text=True
+    )
+    assert version.returncode == 0 and version.stdout.startswith("slamirl ")
+
+
+def test_a_failing_expert_run_leaves_the_expert_folder_unchanged(collection, expert_dir, tmp_path, capsys):
+    out = tmp_path / "expert"
+    shutil.copytree(expert_dir, out)
+    before = tree_digest(out)
+    # Learning succeeds; measuring mu_E then fails, since the tracker never initialises on a bare map.
+    argv = ["expert", "--data", str(collection), "--out", str(out), "--episodes", "1", "--maps", "textureless"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(argv) == 2
+    assert "could not initialise" in capsys.readouterr().err
+    assert tree_digest(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["expert"]  # no staging folder left beside it
+
+
+def test_resume_over_a_truncated_chunk_equals_the_uninterrupted_dataset(collection, tmp_path):
+    damaged = tmp_path / "damaged"
+    shutil.copytree(collection, damaged)
+    shutil.rmtree(damaged / "dataset")
+    (damaged / "summary.json").unlink()
+    chunk = sorted((damaged / "chunks").glob("ep_*.npz"))[0]
+    chunk.write_bytes(chunk.read_bytes()[: chunk.stat().st_size // 2])  # killed mid-write, without atomic rename
+    (damaged / "chunks" / ".ep_000001.npz.abc.tmp.npz").write_bytes(b"half")  # a killed write's temporary
+    (damaged / ".dataset.xyz").mkdir()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        summary = collect(damaged, 12, None, progress_bar=False)
+    assert summary["recorded_this_run"] > 0
+    assert sorted(p.name for p in damaged.rglob(".*")) == []
+    resumed, reference = load_transitions(damaged), load_transitions(collection)
+    for name in TRANSITION_FIELDS:
+        np.testing.assert_array_equal(getattr(resumed, name), getattr(reference, name), err_msg=name)
+
+
+def _children(pid: int) -> set[int]:
+    """Processes whose parent is ``pid``, from /proc."""
+    found = set()
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rpartition(")")[2].split()[1]) == pid:
+                found.add(int(entry.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_killing_the_parent_stops_its_workers(tmp_path):
+    out = tmp_path / "c"
+    argv = ["collect", "--out", str(out), "-n", "400", "--workers", "2", "--maps", "map1", "--max-steps", "30"]
+    parent = subprocess.Popen([sys.executable, "-m", "sb3_slamirl.commands", *argv, *SMALL, "--no-progress"])
+    try:
+        deadline = time.monotonic() + 120
+        while not list((out / "chunks").glob("ep_*.npz")):  # the workers are recording
+            assert time.monotonic() < deadline and parent.poll() is None, "the collection did not start"
+            time.sleep(0.2)
+        workers = _children(parent.pid)
+        assert len(workers) >= 2  # two workers, and multiprocessing's resource tracker
+        os.kill(parent.pid, signal.SIGKILL)
+        parent.wait()
+        deadline = time.monotonic() + 10
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [pid for pid in workers if _alive(pid)]
+        chunks = tree_digest(out)
+        time.sleep(1.0)
+        assert tree_digest(out) == chunks  # nothing more is written
+    finally:
+        if parent.poll() is None:
+            parent.kill()
