@@ -60,6 +60,10 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
     truncated_model = scratch / "truncated.zip"
     truncated_model.write_bytes((expert / "expert.zip").read_bytes()[:200])
     no_data = str(scratch / "nope")
+    other_expert = scratch / "expert_320x240"  # mu_E measured at another resolution than the data's
+    shutil.copytree(expert, other_expert)
+    mu = json.loads((other_expert / "mu_expert.json").read_text())
+    (other_expert / "mu_expert.json").write_text(json.dumps({**mu, "env": {**mu["env"], "width": 320, "height": 240}}))
     return [
         ("collect: zero width", ["collect", "--out", "OUT", "--width", "0"]),
         ("collect: unknown map", ["collect", "--out", "OUT", "--maps", "map9"]),
@@ -76,6 +80,7 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
         ("irl: NaN epsilon", ["irl", "--expert", str(expert), "--data", str(data), "--out", "OUT", "--epsilon", "nan"]),
         ("irl: missing expert", ["irl", "--expert", no_data, "--data", str(data), "--out", "OUT"]),
         ("irl: missing data", ["irl", "--expert", str(expert), "--data", no_data, "--out", "OUT"]),
+        ("irl: other resolution", ["irl", "--expert", str(other_expert), "--data", str(data), "--out", "OUT"]),
         (
             "irl: zero episodes",
             ["irl", "--expert", str(expert), "--data", str(data), "--out", "OUT", "--episodes", "0"],
@@ -129,6 +134,8 @@ def test_bad_inputs_exit_2_with_one_line_and_leave_the_folder_as_it_was(collecti
         assert status == 2, f"{what}: exit status {status}; stderr {captured.err!r}"
         assert len(lines) == 1 and lines[0].startswith(f"slamirl {argv[0]}: error: "), f"{what}: {captured.err!r}"
         assert tree_digest(out) == before, what
+        if what == "irl: other resolution":
+            assert "width 320 vs 160" in lines[0], lines[0]
 
 
 def test_the_console_script_prints_one_line_and_no_banner(tmp_path):
@@ -228,3 +235,15 @@ def test_killing_the_parent_stops_its_workers(tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+def test_minari_recovers_the_collections_env(collection):
+    from minari.dataset.minari_dataset import MinariDataset
+
+    env = MinariDataset(collection / "dataset").recover_environment()
+    try:
+        assert env.spec.max_episode_steps == CONFIG.max_steps
+        assert (env.unwrapped.map_name, env.unwrapped.world.width, env.unwrapped.max_steps) == ("map1", 160, 30)
+        assert env.unwrapped.render_mode is None
+    finally:
+        env.close()

@@ -35,8 +35,9 @@ from sb3_slamirl.artifacts import (
     expert_failure_model,
     resolve_dataset,
 )
-from sb3_slamirl.envs import make_env
+from sb3_slamirl.envs import ENV_SETTINGS, make_env
 from sb3_slamirl.episodes import EpisodePool, spread
+from sb3_slamirl.errors import settings_mismatch
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FEATURE_NAMES
 from sb3_slamirl.io import atomic_path, read_json, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, absorbing_tail, pool_expectations
@@ -171,6 +172,11 @@ def run_irl(config: IRLRunConfig) -> Any:
     dataset_dir = resolve_dataset(config.data)
     data = load_transitions(dataset_dir)
     env_config = collection_config(dataset_dir)
+    data_settings = {key: env_config[key] for key in ENV_SETTINGS if key in env_config}
+    if "env" in expert and expert["env"] != data_settings:  # mu_E from another env than the learners'
+        raise settings_mismatch(
+            f"the expert's mu_E ({config.expert})", expert["env"], f"the dataset ({config.data})", data_settings
+        )
     if config.max_steps is not None:
         env_config = {**env_config, "max_steps": config.max_steps}
     maps = list(config.maps or dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
