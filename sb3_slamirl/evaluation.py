@@ -132,10 +132,28 @@ def logrank_p(a: dict[str, Any], b: dict[str, Any]) -> float:
 
     :param a: one agent's :meth:`~sb3_slamirl.survival.Survival.summary`.
     :param b: the other's.
+    :return: the p-value; NaN when neither agent failed in any episode (the test is then undefined).
     """
     from scipy.stats import logrank
 
+    if not (np.any(a["terminated"]) or np.any(b["terminated"])):
+        return float("nan")
     return float(logrank(_censored(a), _censored(b)).pvalue)
+
+
+def logrank_sentence(a: dict[str, Any], b: dict[str, Any]) -> str:
+    """The log-rank test of agent ``a`` against ``b`` in words, for the console and the report."""
+    p_value = logrank_p(a, b)
+    if not np.isfinite(p_value):
+        return (
+            f"Log-rank test of {a['agent']} against {b['agent']}: undefined, no episode of either ended in a "
+            "SLAM failure (all reached the step cap)."
+        )
+    verdict = "different" if p_value < 0.05 else "not distinguishable"
+    return (
+        f"Log-rank test of {a['agent']} against {b['agent']}, episodes at the step cap censored: p = {p_value:.3f} "
+        f"({verdict} at the 5 % level)."
+    )
 
 
 def plot_kaplan_meier(summaries: list[dict[str, Any]], path: str | os.PathLike, title: str | None = None) -> Path:
@@ -366,7 +384,6 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
     print(table, end="")
     by_agent = {s["agent"]: s for s in summaries}
     if {"irl", "expert"} <= set(by_agent):
-        p_value = logrank_p(by_agent["irl"], by_agent["expert"])
-        print(f"log-rank test, IRL against expert (capped episodes censored): p = {p_value:.3f}")
+        print(logrank_sentence(by_agent["irl"], by_agent["expert"]))
     print(f"-> {out / 'survival.json'}, {out / 'survival.md'}, {png}, {curves} ({time.perf_counter() - start:.0f} s)")
     return summaries

@@ -79,7 +79,7 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
 
 def fig3_survival_lines(summaries: list[dict[str, Any]], eval_dir: Path, out: Path) -> list[str]:
     """The Kaplan–Meier figure and the log-rank test of IRL against the expert, capped episodes censored."""
-    from sb3_slamirl.evaluation import logrank_p
+    from sb3_slamirl.evaluation import logrank_sentence
 
     lines = []
     curves = eval_dir / "fig3_kaplan_meier.png"
@@ -87,12 +87,7 @@ def fig3_survival_lines(summaries: list[dict[str, Any]], eval_dir: Path, out: Pa
         lines += ["", f"![Kaplan–Meier survival]({os.path.relpath(curves, out)})", ""]
     by_agent = {s["agent"]: s for s in summaries}
     if {"irl", "expert"} <= set(by_agent):
-        p_value = logrank_p(by_agent["irl"], by_agent["expert"])
-        verdict = "different" if p_value < 0.05 else "not distinguishable"
-        lines.append(
-            f"Log-rank test of the IRL agent against the expert, episodes at the step cap censored: p = {p_value:.3f} "
-            f"({verdict} at the 5 % level)."
-        )
+        lines.append(logrank_sentence(by_agent["irl"], by_agent["expert"]))
     return lines
 
 

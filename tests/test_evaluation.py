@@ -6,7 +6,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sb3_slamirl.evaluation import kaplan_meier, logrank_p, markdown_table, plot_kaplan_meier, plot_survival
+from sb3_slamirl.evaluation import (
+    kaplan_meier,
+    logrank_p,
+    logrank_sentence,
+    markdown_table,
+    plot_kaplan_meier,
+    plot_survival,
+)
 from sb3_slamirl.survival import Survival
 
 
@@ -66,4 +73,6 @@ def test_kaplan_meier_counts_capped_episodes_as_censored(tmp_path) -> None:
     assert kaplan_meier(never)["survival"] == [1.0, 1.0]
     random = Survival("random", np.array([2, 3, 5, 4, 6, 3]), np.ones(6, bool)).summary()
     assert logrank_p(expert, random) < 0.01 < logrank_p(expert, expert)
+    assert np.isnan(logrank_p(never, never)) and "undefined" in logrank_sentence(never, never)
+    assert "p = 0.0" in logrank_sentence(expert, random) and "different" in logrank_sentence(expert, random)
     assert plot_kaplan_meier([random, expert, never], tmp_path / "km.png").stat().st_size > 1000
