@@ -36,8 +36,12 @@ DEFAULT_IRL = Path("logs/irl")
 DEFAULT_EVALUATE = Path("logs/evaluate")
 """``slamirl evaluate``'s folder: ``survival.json``, ``survival.md``, ``fig3_steps_to_failure.png``."""
 
-LEARNT_PLANNERS = ("rl", "irl")
-"""Planners gated by a learnt model's Q: ``rl`` the expert's, ``irl`` the IRL agent's."""
+LEARNT_PLANNERS = ("rl", "irl", "irl-rich")
+"""Planners gated by a learnt model's Q: ``rl`` the expert's, ``irl`` the IRL agent's, ``irl-rich`` the IRL
+reward learnt over a richer state (:mod:`sb3_slamirl.irl.rich`)."""
+
+RICH_MODEL = "rich_model.zip"
+"""The ``irl-rich`` model's file in ``slamirl irl``'s folder."""
 
 
 def resolve_dataset(path: str | os.PathLike) -> Path:
@@ -70,15 +74,24 @@ def collection_env(data_dir: str | os.PathLike, map_name: str, **overrides: Any)
 
 
 def default_model_path(planner: str) -> Path:
-    """The model ``slamirl expert`` (``rl``) or ``slamirl irl`` (``irl``, its best iteration) wrote.
+    """The model ``slamirl expert`` (``rl``) or ``slamirl irl`` (``irl``, its best iteration) wrote, or the
+    ``irl-rich`` model beside the latter.
 
-    :param planner: ``rl`` or ``irl``.
+    :param planner: one of :data:`LEARNT_PLANNERS`.
     :raises FileNotFoundError: naming the command that writes the missing artefact.
     """
     if planner == "rl":
         model = DEFAULT_EXPERT / "expert.zip"
         if not model.is_file():
             raise FileNotFoundError(f"the expert model {model} is missing; run `slamirl expert`")
+        return model
+    if planner == "irl-rich":
+        model = DEFAULT_IRL / RICH_MODEL
+        if not model.is_file():
+            raise FileNotFoundError(
+                f"the irl-rich model {model} is missing; `slamirl reproduce` writes it after its IRL stage "
+                "(sb3_slamirl.irl.rich.write_rich_model)"
+            )
         return model
     summary = DEFAULT_IRL / "summary.json"
     if not summary.is_file():
@@ -90,9 +103,9 @@ def default_model_path(planner: str) -> Path:
 
 
 def load_model(planner: str, path: str | os.PathLike | None = None) -> Any:
-    """Load the ``TabularQ`` of a learnt agent: the expert (``rl``) or the IRL agent (``irl``).
+    """Load the ``TabularQ`` of a learnt agent: the expert (``rl``), the IRL agent (``irl``) or the rich model.
 
-    :param planner: ``rl`` or ``irl``.
+    :param planner: one of :data:`LEARNT_PLANNERS`.
     :param path: the model file; None uses :func:`default_model_path`.
     :raises FileNotFoundError: naming the command that writes the model.
     """
@@ -100,7 +113,7 @@ def load_model(planner: str, path: str | os.PathLike | None = None) -> Any:
 
     path = Path(path) if path is not None else default_model_path(planner)
     if not path.is_file() and not path.with_suffix(".zip").is_file():
-        maker = "slamirl expert" if planner == "rl" else "slamirl irl"
+        maker = {"rl": "slamirl expert", "irl": "slamirl irl"}.get(planner, "slamirl reproduce")
         raise FileNotFoundError(f"the {planner} planner's model {path} is missing; run `{maker}` to write it")
     return TabularQ.load(path)
 

@@ -60,7 +60,7 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
     lines = []
     for map_name, planners in sorted(by_map.items()):
         regular = planners.get("regular")
-        for name in ("rl", "irl"):
+        for name in ("rl", "irl", "irl-rich"):
             safe = planners.get(name)
             if regular is None or safe is None:
                 continue

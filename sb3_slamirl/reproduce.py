@@ -24,13 +24,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from sb3_slamirl.artifacts import LEARNT_PLANNERS, load_model, load_threshold
+from sb3_slamirl.artifacts import LEARNT_PLANNERS, RICH_MODEL, load_model, load_threshold
 from sb3_slamirl.data.collect import CollectConfig, collect
 from sb3_slamirl.envs import PAPER_MAPS
 from sb3_slamirl.episodes import EpisodePool, cached_model, portable
 from sb3_slamirl.evaluation import EvaluateConfig, evaluate
 from sb3_slamirl.expert import ExpertConfig, train_expert
 from sb3_slamirl.io import read_json, readable, write_json
+from sb3_slamirl.irl.rich import write_rich_model
 from sb3_slamirl.irl.run import IRLRunConfig, run_irl
 from sb3_slamirl.navigation.run import PLANNERS, navigate
 
@@ -255,8 +256,9 @@ class Reproduction:
         def run() -> None:
             if run_irl(config).best is None:
                 raise RuntimeError(f"slamirl irl learnt no policy in {self.irl_dir}")
+            write_rich_model(self.irl_dir, self.expert_dir, self.data_dir)
 
-        self._stage("irl", done, config, run)
+        self._stage("irl", done and readable(self.irl_dir / RICH_MODEL), config, run)
 
     def evaluate(self) -> None:
         done = readable(
@@ -287,7 +289,11 @@ class Reproduction:
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
         paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
         todo = [i for i, path in enumerate(paths) if not readable(path)]
-        model_paths = {"rl": self.expert_dir / "expert.zip", "irl": self._irl_model()}
+        model_paths = {
+            "rl": self.expert_dir / "expert.zip",
+            "irl": self._irl_model(),
+            "irl-rich": self.irl_dir / RICH_MODEL,
+        }
         planners = {runs[i][1] for i in todo} & set(LEARNT_PLANNERS)
         models, thresholds = {}, {}
         for planner in sorted(planners):  # loaded, with their thresholds, only for runs not reused

@@ -29,7 +29,15 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
         assert heading in text
     assert "Profile: **tiny**" in text
     runs = sorted(p.name for p in (tmp_path / "navigate").glob("*.json"))
-    assert runs == ["map2_irl_seed0.json", "map2_oracle_seed0.json", "map2_regular_seed0.json", "map2_rl_seed0.json"]
+    assert runs == [
+        "map2_irl-rich_seed0.json",
+        "map2_irl_seed0.json",
+        "map2_oracle_seed0.json",
+        "map2_regular_seed0.json",
+        "map2_rl_seed0.json",
+    ]
+    rich = read_json(tmp_path / "navigate" / "map2_irl-rich_seed0.json")
+    assert rich["planner"] == "irl-rich" and rich["threshold"] is not None
     assert read_json(tmp_path / "navigate" / "map2_rl_seed0.json")["planner"] == "rl"
     again = Reproduction(tmp_path, TINY, workers=1, label="tiny")
     write_report(again, again.run())

@@ -106,6 +106,7 @@ class OfflineTabularLearner:
     :param learn_kwargs: further keyword arguments of ``learn_offline`` (``n_sweeps``, ``min_visits``, ...).
     :param absorbing_features: φ_abs of an absorbing failure state: a terminated transition leads
         to a state paying ``w · φ_abs`` at every step. None: failure ends the return.
+    :param discretizer: the table's states and actions; None uses the env's (Table 1 on ActiveSlam).
     """
 
     def __init__(
@@ -116,8 +117,9 @@ class OfflineTabularLearner:
         exploration_rate: float = 0.05,
         learn_kwargs: dict[str, Any] | None = None,
         absorbing_features: Any = None,
+        discretizer: Any = None,
     ) -> None:
-        self.env, self.dataset = env, dataset
+        self.env, self.dataset, self.discretizer = env, dataset, discretizer
         self.gamma, self.exploration_rate = gamma, exploration_rate
         self.learn_kwargs = dict(learn_kwargs or {})
         for reserved in ("rewards", "absorbing_reward"):
@@ -138,7 +140,14 @@ class OfflineTabularLearner:
 
         rewards = linear_reward(self.features, weights)
         absorbing = None if self.absorbing_features is None else float(linear_reward(self.absorbing_features, weights))
-        model = TabularQ("TabularPolicy", self.env, gamma=self.gamma, exploration_rate=self.exploration_rate, seed=seed)
+        model = TabularQ(
+            "TabularPolicy",
+            self.env,
+            gamma=self.gamma,
+            exploration_rate=self.exploration_rate,
+            seed=seed,
+            discretizer=self.discretizer,
+        )
         model.learn_offline(self.dataset, rewards=rewards, absorbing_reward=absorbing, **self.learn_kwargs)
         return model
 

@@ -31,7 +31,7 @@ from sb3_slamirl.envs import load_map_spec, make_env
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
 
-PLANNERS = ("regular", "rl", "irl", "oracle")
+PLANNERS = ("regular", "rl", "irl", "irl-rich", "oracle")
 """Every planner; :data:`~sb3_slamirl.artifacts.LEARNT_PLANNERS` are those gated by a learnt model's Q."""
 START_JITTER = (0.3, 10.0)
 """(metres, degrees): run ``k`` starts from the named start moved by up to this much in x, y and heading,

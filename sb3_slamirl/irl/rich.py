@@ -1,0 +1,78 @@
+"""The ``irl-rich`` safety model, beyond the paper: the IRL reward learnt over a richer state.
+
+Table 1's state is the ΔFOV bin alone, which cannot tell a step that kept 40 of 300 tracked points
+from one that kept 40 of 45. The rich model is the same offline TabularQ, learnt from the same
+logged transitions with the same IRL reward ``w · φ`` (the chosen iteration's weights) and the same
+failure model, over :class:`~sb3_slamirl.envs.tabular.RichDiscretizer`'s ΔFOV × tracked-points
+states, both cut at the data's quantiles. The SLAM-safe planner gates with it as with any TabularQ;
+its threshold is chosen the same way, on the training transitions (``--planner irl-rich``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from sb3_slamirl.artifacts import RICH_MODEL, collection_config, expert_failure_model, resolve_dataset
+from sb3_slamirl.envs import RichDiscretizer, make_env
+from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES
+from sb3_slamirl.io import read_json
+from sb3_slamirl.irl.learners import OfflineTabularLearner
+
+
+def learn_rich_model(
+    data: Any,
+    weights: Any,
+    gamma: float,
+    failure: str,
+    seed: int = 0,
+    n_fov_bins: int = 10,
+    n_inlier_bins: int = 3,
+    env_config: dict[str, Any] | None = None,
+) -> Any:
+    """TabularQ learnt offline with reward ``w · φ`` over a :class:`RichDiscretizer` fitted to ``data``.
+
+    :param data: logged transitions (``observations``, ``next_observations``, ``features``, ...).
+    :param weights: the IRL reward weights.
+    :param gamma: discount factor.
+    :param failure: ``"absorbing"`` or ``"terminal"``, the expert's failure model.
+    :param seed: seed of the model.
+    :param n_fov_bins: ΔFOV bins of the state.
+    :param n_inlier_bins: tracked-points bins of the state.
+    :param env_config: env settings giving the spaces (the collection's); the env is closed again.
+    """
+    discretizer = RichDiscretizer.from_data(data.observations, data.next_observations, n_fov_bins, n_inlier_bins)
+    # The env only gives the spaces: the smallest image keeps its construction cheap.
+    env = make_env("map1", {**(env_config or {}), "width": 64, "height": 48})
+    try:
+        absorbing = ABSORBING_FAILURE_FEATURES if failure == "absorbing" else None
+        learner = OfflineTabularLearner(env, data, gamma, absorbing_features=absorbing, discretizer=discretizer)
+        return learner.learn(weights, seed)
+    finally:
+        env.close()
+
+
+def write_rich_model(irl_dir: str | os.PathLike, expert_dir: str | os.PathLike, data_dir: str | os.PathLike) -> Path:
+    """Learn the rich model from ``slamirl irl``'s chosen weights and save it as ``irl_dir/rich_model.zip``.
+
+    :param irl_dir: ``slamirl irl``'s folder (its ``summary.json`` gives the weights).
+    :param expert_dir: ``slamirl expert``'s folder (its ``mu_expert.json`` gives γ and the failure model).
+    :param data_dir: ``slamirl collect``'s folder, the transitions both were learnt from.
+    :return: the model's path.
+    """
+    from sb3_slamirl.data.dataset import load_transitions
+
+    summary = read_json(Path(irl_dir) / "summary.json", "IRL summary")
+    expert = read_json(Path(expert_dir) / "mu_expert.json", "expert's mu_E")
+    data = load_transitions(resolve_dataset(data_dir))
+    model = learn_rich_model(
+        data,
+        summary["best_weights"],
+        float(expert["gamma"]),
+        expert_failure_model(expert_dir, expert),
+        env_config={k: v for k, v in collection_config(data_dir).items() if k == "frames_per_step"},
+    )
+    path = Path(irl_dir) / RICH_MODEL
+    model.save(path)
+    return path
