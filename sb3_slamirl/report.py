@@ -7,6 +7,7 @@ from collections import defaultdict
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+import numpy as np
 from scipy.stats import fisher_exact
 
 from sb3_slamirl.io import atomic_path, read_json
@@ -52,6 +53,54 @@ def table3_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def fisher_p(row: dict[str, Any], regular: dict[str, Any]) -> float:
+    """Two-sided Fisher's exact test of a planner's successes against the regular planner's on one map.
+
+    :param row: a :func:`table3` row.
+    :param regular: the regular planner's row of the same map.
+    """
+    return float(fisher_exact([[row["success"], row["failures"]], [regular["success"], regular["failures"]]]).pvalue)
+
+
+def report_data(
+    label: str, table2: dict[str, Any], survival: dict[str, Any], rows: list[dict[str, Any]]
+) -> dict[str, Any]:
+    """The report's numbers, machine-readable (``report.json``): Table 2, Fig. 3 and Table 3.
+
+    :param label: the profile's name.
+    :param table2: ``slamirl irl``'s ``table2.json`` (the learnt and the paper's weight of each feature).
+    :param survival: ``slamirl evaluate``'s ``survival.json``.
+    :param rows: the :func:`table3` rows.
+    """
+    from sb3_slamirl.evaluation import logrank_p
+
+    agents = {s["agent"]: s for s in survival["agents"]}
+    logrank = None
+    if {"irl", "expert"} <= set(agents):
+        p_value = logrank_p(agents["irl"], agents["expert"])
+        logrank = p_value if np.isfinite(p_value) else None
+    keys = ("agent", "n", "mean", "mean_ci", "median", "median_ci", "n_censored")
+    regular = {r["map"]: r for r in rows if r["planner"] == "regular"}
+    table3_rows = []
+    for r in rows:
+        against = regular.get(r["map"]) if r["planner"] != "regular" else None
+        table3_rows.append(
+            {
+                **{k: r[k] for k in ("map", "planner", "runs", "success", "rate", "wilson95", "reasons", "paper_rate")},
+                "fisher_p_vs_regular": None if against is None else fisher_p(r, against),
+            }
+        )
+    return {
+        "profile": label,
+        "table2": table2,
+        "fig3": {
+            "agents": [{k: s[k] for k in keys} for s in survival["agents"]],
+            "logrank_p_irl_vs_expert": logrank,
+        },
+        "table3": table3_rows,
+    }
+
+
 def comparisons(rows: list[dict[str, Any]]) -> list[str]:
     """Plain statements of where the SLAM-safe planners did and did not beat the regular one, with a Fisher test."""
     by_map: dict[str, dict[str, dict[str, Any]]] = defaultdict(dict)
@@ -69,8 +118,7 @@ def comparisons(rows: list[dict[str, Any]]) -> list[str]:
             rates = f"{100 * safe['rate']:.0f} % vs {100 * regular['rate']:.0f} %"
             if diff != 0:
                 # Small run counts: a point difference alone would overstate it.
-                table = [[safe["success"], safe["failures"]], [regular["success"], regular["failures"]]]
-                p_value = float(fisher_exact(table).pvalue)
+                p_value = fisher_p(safe, regular)
                 significance = "significant" if p_value < 0.05 else "not significant"
                 rates += f"; Fisher's exact test p = {p_value:.2f}, {significance} at the 5 % level"
             lines.append(f"- {map_name}: the {name.upper()} SLAM-safe planner {verdict} the regular planner ({rates}).")
@@ -92,7 +140,7 @@ def fig3_survival_lines(summaries: list[dict[str, Any]], eval_dir: Path, out: Pa
 
 
 def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -> Path:
-    """Write ``report.md`` (and ``table3.json``) into the reproduction's folder; return the report's path."""
+    """Write ``report.md``, and ``table3.json`` and ``report.json`` beside it; return the report's path."""
     from sb3_slamirl.evaluation import markdown_table
     from sb3_slamirl.io import write_json
 
@@ -103,6 +151,8 @@ def write_report(reproduction: Reproduction, navigation: list[dict[str, Any]]) -
     survival = read_json(reproduction.eval_dir / "survival.json", "survival table")
     rows = table3(navigation)
     write_json(out / "table3.json", rows)
+    table2_data = read_json(reproduction.irl_dir / "table2.json", "Table 2")
+    write_json(out / "report.json", report_data(reproduction.label, table2_data, survival, rows))
     fig3 = reproduction.eval_dir / "fig3_steps_to_failure.png"
     lines = [
         "# sb3-slamirl reproduction report",

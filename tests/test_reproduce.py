@@ -36,6 +36,11 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
         "map2_regular_seed0.json",
         "map2_rl_seed0.json",
     ]
+    data = read_json(tmp_path / "report.json")
+    assert [row["feature"] for row in data["table2"]["rows"]][-1] == "slam_failure"
+    assert {a["agent"] for a in data["fig3"]["agents"]} == {"random", "expert", "irl"}
+    by_planner = {row["planner"]: row for row in data["table3"]}
+    assert by_planner["regular"]["fisher_p_vs_regular"] is None and 0 <= by_planner["irl"]["fisher_p_vs_regular"] <= 1
     rich = read_json(tmp_path / "navigate" / "map2_irl-rich_seed0.json")
     assert rich["planner"] == "irl-rich" and rich["threshold"] is not None
     assert read_json(tmp_path / "navigate" / "map2_rl_seed0.json")["planner"] == "rl"
