@@ -50,8 +50,8 @@ def test_comparisons_call_a_clear_difference_significant():
     assert "beat the regular planner (100 % vs 0 %; Fisher's exact test p = 0.00, significant" in line
 
 
-def test_reproduce_refuses_a_folder_made_with_other_settings(tmp_path):
+def test_reproduce_refuses_a_folder_made_with_other_settings(tmp_path, capsys):
     write_json(tmp_path / "profile.json", {**QUICK.__dict__, "n_transitions": 1})
     args = argparse.Namespace(out=tmp_path, quick=True, profile="full", workers=1, seed=0, nav_runs=None)
-    with pytest.raises(ValueError, match="other settings"):
-        run(args)
+    assert run(args) == 2
+    assert "other settings" in capsys.readouterr().err

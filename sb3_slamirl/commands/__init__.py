@@ -116,7 +116,10 @@ def main(argv: list[str] | None = None) -> int:
     if name not in COMMANDS:
         _top_level_parser().error(f"unknown command {name!r}; choose from {', '.join(COMMANDS)}")
     module, parser = command_parser(name)
-    args = parser.parse_args(rest)
+    try:
+        args = parser.parse_args(rest)
+    except SystemExit as stop:  # a refused flag (2) or --help (0): returned, so callers see the status
+        return int(stop.code or 0)
     # SIGTERM unwinds like Ctrl-C: pools stop their workers and atomic writes leave no half files.
     signal.signal(signal.SIGTERM, _terminate)
     try:

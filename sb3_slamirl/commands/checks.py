@@ -163,6 +163,21 @@ def require_dataset(path: str | os.PathLike) -> Path:
     return dataset
 
 
+def require_collection(path: str | os.PathLike) -> Path:
+    """A collection folder whose ``config.json`` (the env settings every later stage reuses) reads.
+
+    :param path: ``slamirl collect``'s folder, or the ``dataset`` folder inside it.
+    :raises MissingArtifactError: no ``config.json`` there, so the env's settings are unknown.
+    :raises ArtifactError: one that does not parse.
+    """
+    from sb3_slamirl.io import read_json
+
+    path = Path(path)
+    folder = path.parent if path.name == "dataset" else path
+    read_json(folder / "config.json", f"--data {path}: the collection's settings (run slamirl collect)")
+    return folder
+
+
 def require_expert(path: str | os.PathLike) -> Path:
     """An expert folder holding a readable ``mu_expert.json``.
 

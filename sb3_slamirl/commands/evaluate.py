@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_slamirl.commands import config_from_args, refuse
-from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_dataset
+from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_collection
 from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
 
 
@@ -47,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
     :param args: parsed arguments.
     """
     try:
-        require_dataset(args.data)  # the env's settings come from it: never fall back to defaults
+        require_collection(args.data)  # the env's settings come from it: never fall back to defaults
         evaluate(config_from_args(EvaluateConfig, args))
     except (ValueError, FileNotFoundError) as err:
         return refuse("evaluate", err)
