@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -130,6 +132,11 @@ class MapSpec:
         data = asdict(self)
         data.pop("occupancy")
         return data
+
+    def fingerprint(self) -> str:
+        """A SHA-1 of the map's definition: equal for maps that render and block alike, so results
+        measured on one (e.g. a certification's runs) can be reused for the other."""
+        return hashlib.sha1(json.dumps(self.to_dict(), sort_keys=True, default=list).encode()).hexdigest()
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> MapSpec:

@@ -16,6 +16,7 @@ navigation runs are reused one by one, so an interrupted reproduction continues 
 
 from __future__ import annotations
 
+import inspect
 import json
 import time
 import warnings
@@ -26,14 +27,15 @@ from typing import Any
 
 from sb3_slamirl.artifacts import LEARNT_PLANNERS, RICH_MODEL, load_model, load_threshold
 from sb3_slamirl.data.collect import CollectConfig, collect
-from sb3_slamirl.envs import PAPER_MAPS
+from sb3_slamirl.envs import PAPER_MAPS, make_map
 from sb3_slamirl.episodes import EpisodePool, cached_model, portable
 from sb3_slamirl.evaluation import EvaluateConfig, evaluate
 from sb3_slamirl.expert import ExpertConfig, train_expert
 from sb3_slamirl.io import read_json, readable, write_json
 from sb3_slamirl.irl.rich import write_rich_model
 from sb3_slamirl.irl.run import IRLRunConfig, run_irl
-from sb3_slamirl.navigation.run import PLANNERS, navigate
+from sb3_slamirl.navigation.certify import DEFAULT_OUT as CERTIFY_OUT
+from sb3_slamirl.navigation.run import PLANNERS, collection_env_settings, navigate
 
 NAV_MAPS = PAPER_MAPS
 
@@ -153,13 +155,22 @@ class Reproduction:
     :param workers: processes running the episodes of every stage.
     :param seed: base seed of every stage.
     :param label: the profile's name in the report.
+    :param certify_dir: a ``slamirl certify`` folder whose oracle runs are reused where the map (by its
+        fingerprint), the seed and every setting of the run are the same; None runs every oracle run.
     """
 
     def __init__(
-        self, out: Path, profile: Profile, workers: int = DEFAULT_WORKERS, seed: int = 0, label: str = "full"
+        self,
+        out: Path,
+        profile: Profile,
+        workers: int = DEFAULT_WORKERS,
+        seed: int = 0,
+        label: str = "full",
+        certify_dir: Path | None = CERTIFY_OUT,
     ) -> None:
         self.out = Path(out)
         self.profile = profile
+        self.certify_dir = None if certify_dir is None else Path(certify_dir)
         self.label = label
         self.workers = workers
         self.seed = seed
@@ -289,6 +300,11 @@ class Reproduction:
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
         paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
         todo = [i for i, path in enumerate(paths) if not readable(path)]
+        # The oracle's runs depend on the map and the seed alone: take them from a certification of the same maps.
+        certified = [i for i in todo if runs[i][1] == "oracle" and self._reuse_certified(*runs[i], paths[i])]
+        todo = [i for i in todo if i not in certified]
+        if certified:
+            self.reused.append(f"{len(certified)} oracle runs from {self.certify_dir}")
         model_paths = {
             "rl": self.expert_dir / "expert.zip",
             "irl": self._irl_model(),
@@ -305,7 +321,7 @@ class Reproduction:
             map_name, planner, seed = runs[i]
             ref, threshold = models.get(planner), thresholds.get(planner)
             jobs.append((map_name, planner, self.seed + seed, ref, threshold, str(self.data_dir), str(paths[i])))
-        n_reused = len(runs) - len(todo)
+        n_reused = len(runs) - len(todo) - len(certified)
         bar = tqdm(total=len(runs), initial=n_reused, desc="navigate", unit="run")
         with EpisodePool(self.workers) as pool:
             pool.map(navigation_run, jobs, on_result=lambda i, result: bar.update())
@@ -318,6 +334,31 @@ class Reproduction:
         if todo:
             self._add_compute_seconds("navigate", self.timings["navigate"])
         return [read_json(path) for path in paths]
+
+    def _reuse_certified(self, map_name: str, planner: str, seed: int, path: Path) -> bool:
+        """Copy the certification's run of ``map_name`` and ``seed`` to ``path`` if it is the run this one would be."""
+        if self.certify_dir is None:
+            return False
+        source = self.certify_dir / "runs" / f"{map_name}_{planner}_seed{self.seed + seed}.json"
+        if not readable(source):
+            return False
+        result = read_json(source)
+        defaults = {k: v.default for k, v in inspect.signature(navigate).parameters.items()}
+        expected = {
+            **collection_env_settings(self.data_dir),
+            "actuation_noise": defaults["actuation_noise"],
+            "start_jitter": list(defaults["start_jitter"]),
+            "start": defaults["start"],
+            "goal": defaults["goal"],
+            "goal_radius": defaults["goal_radius"],
+        }
+        settings = result.get("settings", {})
+        if result.get("map_fingerprint") != make_map(map_name).fingerprint() or any(
+            settings.get(k) != v for k, v in expected.items()
+        ):
+            return False
+        write_json(path, result)
+        return True
 
     def run(self) -> list[dict[str, Any]]:
         """Run every stage; return the navigation results, for :func:`sb3_slamirl.report.write_report`."""

@@ -1,13 +1,14 @@
 """The whole pipeline at a toy scale: every stage runs for real, in this process, and the report is written."""
 
 from sb3_slamirl.io import read_json
+from sb3_slamirl.navigation.certify import certify
 from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import Profile, Reproduction
 
+SMALL = {"width": 160, "height": 120}
 TINY = Profile(
     n_transitions=20,
-    width=160,
-    height=120,
+    **SMALL,
     collect_maps=("map1",),
     max_steps=8,
     expert_episodes=1,
@@ -22,7 +23,10 @@ TINY = Profile(
 
 
 def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
-    first_run = Reproduction(tmp_path, TINY, workers=1, label="tiny")
+    # The oracle's run comes from a certification of the same map, seed and settings.
+    certify(["map2"], runs=1, planners=("oracle",), out=tmp_path / "certify", workers=1, env_kwargs=SMALL)
+    tmp_path = tmp_path / "reproduce"
+    first_run = Reproduction(tmp_path, TINY, workers=1, label="tiny", certify_dir=tmp_path.parent / "certify")
     report = write_report(first_run, first_run.run())
     text = report.read_text()
     for heading in ("## Table 2", "## Fig. 3", "## Table 3"):
@@ -44,7 +48,10 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     rich = read_json(tmp_path / "navigate" / "map2_irl-rich_seed0.json")
     assert rich["planner"] == "irl-rich" and rich["threshold"] is not None
     assert read_json(tmp_path / "navigate" / "map2_rl_seed0.json")["planner"] == "rl"
-    again = Reproduction(tmp_path, TINY, workers=1, label="tiny")
+    assert first_run.reused == [f"1 oracle runs from {tmp_path.parent / 'certify'}"]
+    certified = read_json(tmp_path.parent / "certify" / "runs" / "map2_oracle_seed0.json")
+    assert read_json(tmp_path / "navigate" / "map2_oracle_seed0.json") == certified
+    again = Reproduction(tmp_path, TINY, workers=1, label="tiny", certify_dir=None)
     write_report(again, again.run())
     assert again.reused == ["collect", "expert", "irl", "evaluate", "navigate"]
     # The stages' computing times survive the reuse, so the second report still states their cost.

@@ -64,6 +64,9 @@ class NavigationResult:
     :param start_pose: the true ``(x, y, yaw_rad)`` the run started from (the jittered start).
     :param n_simulations: steps the oracle simulated (0 for the other planners).
     :param decision_time_s: wall-clock seconds spent choosing actions (the planner's own cost).
+    :param map_fingerprint: :meth:`MapSpec.fingerprint` of the map the run drove on.
+    :param settings: what else decides the run besides map, planner and seed: the env's image size,
+        frames per step, actuation noise and start jitter, the start, goal and goal radius.
     """
 
     map_name: str
@@ -85,6 +88,8 @@ class NavigationResult:
     start_pose: tuple[float, float, float] | None = None
     n_simulations: int = 0
     decision_time_s: float = 0.0
+    map_fingerprint: str = ""
+    settings: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-ready dict."""
@@ -277,4 +282,16 @@ def navigate(
         start_pose=(float(start_pose[0]), float(start_pose[1]), float(start_pose[2])),
         n_simulations=int(getattr(nav, "n_simulations", 0)),
         decision_time_s=decision_time,
+        map_fingerprint=spec.fingerprint(),
+        settings={
+            "width": unwrapped.world.width,
+            "height": unwrapped.world.height,
+            "frames_per_step": unwrapped.frames_per_step,
+            "actuation_noise": unwrapped.actuation_noise,
+            "start_jitter": list(unwrapped.start_jitter),
+            "start": start,
+            "goal": goal,
+            "goal_radius": goal_radius,
+            "max_steps": max_steps,
+        },
     )
