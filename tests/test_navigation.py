@@ -371,3 +371,8 @@ def test_pruned_look_ahead_equals_the_exhaustive_one(map_name: str) -> None:
             assert np.argmin(costs) == np.argmin(reference)
         checked += 1
     assert checked >= 3
+
+
+def test_a_run_whose_tracker_never_initialises_ends_before_its_first_step() -> None:
+    result = navigate("textureless", "regular", seed=0, env_kwargs={"width": 96, "height": 72}, start_jitter=(0, 0))
+    assert result.reason == "SLAM never initialised" and result.steps == 0 and not result.success

@@ -28,6 +28,7 @@ import numpy as np
 
 from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, collection_config, load_model, load_threshold
 from sb3_slamirl.envs import load_map_spec, make_env
+from sb3_slamirl.errors import TrackerInitError
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
 
@@ -202,10 +203,8 @@ def navigate(
         best, since_best, n_unsafe, steps, reason = math.inf, 0, 0, 0, "step cap"
         try:
             obs, info = env.reset(seed=seed)
-        except RuntimeError as err:
-            # The env raises this when the tracker cannot initialise: the run fails before its first step.
-            if "could not initialise" not in str(err):
-                raise
+        except TrackerInitError:
+            # The run fails before its first step: the tracker found too little to initialise on.
             obs, info, reason = None, {"pose_gt": start_pose}, "SLAM never initialised"
         if obs is not None and not np.allclose(info["start_pose"], start_pose):
             # A jittered start: the robot knows where it starts, so it plans from there.
