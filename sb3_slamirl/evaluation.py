@@ -163,12 +163,7 @@ def plot_kaplan_meier(summaries: list[dict[str, Any]], path: str | os.PathLike, 
     :param path: the PNG to write (atomically).
     :param title: figure title.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.0, 3.6), dpi=120)
+    fig, ax = _figure()
     for s in summaries:
         curve = kaplan_meier(s)
         color = _AGENT_COLORS.get(s["agent"], "#7f7f7f")
@@ -179,12 +174,7 @@ def plot_kaplan_meier(summaries: list[dict[str, Any]], path: str | os.PathLike, 
     ax.set_ylim(0, 1.02)
     ax.set_title(title or "Steps to SLAM failure: Kaplan–Meier, 95 % bands; capped episodes censored", fontsize=8)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, title: str | None = None) -> Path:
@@ -194,12 +184,7 @@ def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, titl
     :param path: the PNG to write (atomically).
     :param title: figure title.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.0, 3.6), dpi=120)
+    fig, ax = _figure()
     x = np.arange(len(summaries))
     means = np.array([s["mean"] for s in summaries])
     err = np.array([[s["mean"] - s["mean_ci"][0], s["mean_ci"][1] - s["mean"]] for s in summaries]).T
@@ -237,11 +222,22 @@ def plot_survival(summaries: list[dict[str, Any]], path: str | os.PathLike, titl
     level = round(100 * summaries[0]["confidence"]) if summaries else 95
     ax.set_title(title or f"Steps to SLAM failure ({level} % intervals; a dot per episode)", fontsize=9)
     ax.legend(fontsize=7, loc="upper left")
+    return _save(fig, path)
+
+
+def _figure() -> tuple[Any, Any]:
+    # A bare Figure (no pyplot) leaves the caller's matplotlib backend and figure list alone.
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(5.0, 3.6), dpi=120)
+    return fig, fig.subplots()
+
+
+def _save(fig: Any, path: str | os.PathLike) -> Path:
     fig.tight_layout()
     path = Path(path)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
-    plt.close(fig)
     return path
 
 
