@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EVALUATE, collection_config, load_model
 from sb3_slamirl.envs import PAPER_MAPS, make_env
@@ -352,14 +353,19 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
     try:
         for name, model in models.items():
             t0 = time.perf_counter()
+            bar = tqdm(total=config.episodes, desc=f"evaluate {name}", unit="episode")
 
-            def progress(e: int, map_name: str, length: int, failed: bool, name: str = name) -> None:
+            def progress(e: int, map_name: str, length: int, failed: bool, name: str = name, bar: tqdm = bar) -> None:
                 ended = "SLAM lost" if failed else "step cap"
-                print(f"  {name} episode {e + 1}/{config.episodes} on {map_name}: {length} steps ({ended})", flush=True)
+                tqdm.write(f"  {name} episode {e + 1}/{config.episodes} on {map_name}: {length} steps ({ended})")
+                bar.update()
 
-            results.append(
-                rollouts(name, model, env_config, maps, config.episodes, config.seed, recorder, progress, pool)
-            )
+            try:
+                results.append(
+                    rollouts(name, model, env_config, maps, config.episodes, config.seed, recorder, progress, pool)
+                )
+            finally:
+                bar.close()
             s = results[-1]
             print(
                 f"{name}: median {np.median(s.lengths):.1f}, mean {s.lengths.mean():.1f} steps to SLAM failure over "

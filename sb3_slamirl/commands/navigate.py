@@ -8,6 +8,8 @@ import math
 import time
 from pathlib import Path
 
+from tqdm import tqdm
+
 from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, load_model, load_threshold
 from sb3_slamirl.commands import refuse
 from sb3_slamirl.commands.checks import (
@@ -98,7 +100,9 @@ def run(args: argparse.Namespace) -> int:
                     f"threshold {choice.threshold:.3f} on {choice.n_transitions} training transitions: "
                     f"TPR {choice.tpr:.2f}, FPR {choice.fpr:.2f}, Youden's J {choice.youden_j:.2f}"
                 )
-        for seed in range(args.seed, args.seed + args.runs):
+        # A bar over the runs, each run's outcome printed above it: one run can take a minute (the oracle's).
+        bar = tqdm(range(args.seed, args.seed + args.runs), desc="navigate", unit="run", disable=args.runs == 1)
+        for seed in bar:
             record = args.record
             if record is not None and args.runs > 1:
                 record = Path(record).with_name(f"{Path(record).stem}_seed{seed}{Path(record).suffix}")
@@ -120,12 +124,11 @@ def run(args: argparse.Namespace) -> int:
             )
             results.append(result)
             shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
-            print(
+            tqdm.write(
                 f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
                 f"({result.reason}) after {result.steps} steps, {result.final_distance_m:.2f} m from the goal; "
                 f"{result.n_unsafe} unsafe actions refused, {result.n_replans} replans{shown}, "
-                f"{result.wall_time_s:.1f} s",
-                flush=True,
+                f"{result.wall_time_s:.1f} s"
             )
     except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
         return refuse("navigate", err)
