@@ -478,8 +478,9 @@ def _arc_pose(pose: np.ndarray, direction: int, length: float, turn: float, frac
     return np.array([x + dx, y + dy, math.atan2(math.sin(yaw + dyaw), math.cos(yaw + dyaw))])
 
 
-ENV_SETTINGS: tuple[str, ...] = ("width", "height", "max_steps", "frames_per_step", "actuation_noise")
-"""The settings a collection records (``slamirl collect``'s ``config.json``) and every later stage reuses."""
+ENV_SETTINGS: tuple[str, ...] = ("width", "height", "max_steps", "frames_per_step", "actuation_noise", "start_jitter")
+"""The settings a collection records (``slamirl collect``'s ``config.json``) and every later stage reuses (μ and
+Fig. 3 episodes then start from the same spread of poses as the logged ones)."""
 
 
 ENV_ID = "sb3_slamirl/ActiveSlam-v0"

@@ -111,3 +111,22 @@ def test_chunk_store_resumes_from_the_contiguous_prefix(tmp_path):
     assert lengths == {0: 5, 1: 3, 2: 0, 3: 4} and not (tmp_path / "ep_000004.npz").exists()
     assert contiguous_steps(lengths) == (12, 4)
     assert contiguous_steps({0: 5, 2: 3}) == (5, 1)
+
+
+def test_a_jittered_collection_resumes_with_its_config_and_its_envs_jitter(tmp_path):
+    from sb3_slamirl.data.collect import CollectConfig, collect
+    from sb3_slamirl.io import read_json
+
+    config = CollectConfig(
+        maps=("map1",), width=160, height=120, max_steps=2, frames_per_step=2, start_jitter=(0.3, 10.0)
+    )
+    collect(tmp_path, 4, config, progress_bar=False)
+    assert read_json(tmp_path / "config.json")["start_jitter"] == [0.3, 10.0]
+    collect(tmp_path, 6, config, progress_bar=False)  # the saved list reads back equal to the tuple
+    from sb3_slamirl.envs import make_env
+
+    env = make_env("map1", read_json(tmp_path / "config.json"))  # every later stage builds its envs so
+    assert env.start_jitter == (0.3, 10.0)
+    env.close()
+    with pytest.raises(ValueError, match="start_jitter"):
+        CollectConfig(start_jitter=(-1.0, 0.0)).validate()

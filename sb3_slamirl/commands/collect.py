@@ -26,6 +26,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--actuation-noise", type=non_negative, default=d.actuation_noise, help="sigma of the actuation noise"
     )
+    parser.add_argument(
+        "--start-jitter",
+        type=non_negative,
+        nargs=2,
+        default=d.start_jitter,
+        metavar=("METRES", "DEGREES"),
+        help="each episode starts this far from the map's start, drawn from its seed (varied situations)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 

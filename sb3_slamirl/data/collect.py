@@ -60,6 +60,8 @@ class CollectConfig:
     :param max_steps: episode time limit.
     :param frames_per_step: frames tracked per MDP step.
     :param actuation_noise: σ of the env's actuation noise.
+    :param start_jitter: ``(metres, degrees)`` by which each episode's start is moved from the map's
+        start, drawn from its seed: varied starts log more situations than one fixed pose does.
     """
 
     maps: tuple[str, ...] = PAPER_MAPS
@@ -69,6 +71,11 @@ class CollectConfig:
     max_steps: int = 200
     frames_per_step: int = 4
     actuation_noise: float = 0.0
+    start_jitter: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        # config.json holds lists: a resumed collection must compare equal to the one that wrote it.
+        object.__setattr__(self, "start_jitter", tuple(float(v) for v in self.start_jitter))
 
     def validate(self) -> None:
         """Refuse settings no env can be built from, before anything is written.
@@ -94,10 +101,12 @@ class CollectConfig:
                 )
         if not (np.isfinite(self.actuation_noise) and self.actuation_noise >= 0):
             raise InvalidSettingError(f"actuation_noise {self.actuation_noise}: expected a finite number >= 0")
+        if len(self.start_jitter) != 2 or not all(np.isfinite(v) and v >= 0 for v in self.start_jitter):
+            raise InvalidSettingError(f"start_jitter {list(self.start_jitter)}: expected (metres, degrees), both >= 0")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready form."""
-        return {**self.__dict__, "maps": list(self.maps)}
+        return {**self.__dict__, "maps": list(self.maps), "start_jitter": list(self.start_jitter)}
 
     def env_settings(self) -> dict[str, Any]:
         """The settings :func:`sb3_slamirl.envs.make_env` builds the collection's env from."""
