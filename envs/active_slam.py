@@ -9,6 +9,7 @@ map points the tracker holds as pose inliers both before and after it. The episo
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Any, ClassVar
@@ -55,6 +56,18 @@ _COLLISION_CHECK_M = 0.05
 
 _ODOM_LIMIT = 10.0
 """Bound of the scaled odometry position (100 m, beyond any map): keeps the Box finite."""
+
+
+_SNAPSHOT_FIELDS = {
+    "pose": "_pose",
+    "odom": "_odom",
+    "frame": "_frame",
+    "result": "_result",
+    "frame_index": "_frame_index",
+    "step_index": "_step_index",
+    "ids_before": "_ids_before",
+}
+"""Snapshot key → the env's own attribute that a step changes (:meth:`ActiveSlamEnv.snapshot` copies them)."""
 
 
 class ActiveSlamEnv(gym.Env):
@@ -298,14 +311,8 @@ class ActiveSlamEnv(gym.Env):
         The map is part of it (a ``random`` map changes at resets).
         """
         return {
+            **{key: copy.copy(getattr(self, name)) for key, name in _SNAPSHOT_FIELDS.items()},
             "map_spec": self.map_spec,
-            "pose": self._pose.copy(),
-            "odom": self._odom.copy(),
-            "frame": self._frame.copy(),
-            "result": self._result,
-            "frame_index": self._frame_index,
-            "step_index": self._step_index,
-            "ids_before": self._ids_before.copy(),
             "rng": self.np_random.bit_generator.state,
             "tracker": self.tracker.snapshot(),
         }
@@ -316,18 +323,13 @@ class ActiveSlamEnv(gym.Env):
         :param snapshot: a value returned by :meth:`snapshot` of this env.
         :raises ValueError: when ``snapshot`` is not one.
         """
-        missing = {"map_spec", "pose", "odom", "rng", "tracker"} - set(snapshot if isinstance(snapshot, dict) else ())
-        if missing:
-            raise ValueError(f"not an ActiveSlamEnv snapshot: missing {sorted(missing)}")
+        expected = {*_SNAPSHOT_FIELDS, "map_spec", "rng", "tracker"}
+        if not isinstance(snapshot, dict) or set(snapshot) != expected:
+            raise ValueError(f"not an ActiveSlamEnv snapshot: expected the keys {sorted(expected)}")
         if snapshot["map_spec"] is not self.map_spec:
             self.world.set_map(snapshot["map_spec"])
-        self._pose = snapshot["pose"].copy()
-        self._odom = snapshot["odom"].copy()
-        self._frame = snapshot["frame"].copy()
-        self._result = snapshot["result"]
-        self._frame_index = snapshot["frame_index"]
-        self._step_index = snapshot["step_index"]
-        self._ids_before = snapshot["ids_before"].copy()
+        for key, name in _SNAPSHOT_FIELDS.items():
+            setattr(self, name, copy.copy(snapshot[key]))
         self.np_random.bit_generator.state = snapshot["rng"]
         self.tracker.restore(snapshot["tracker"])
 

@@ -7,7 +7,7 @@ config and its outputs under ``--out``:
 2. ``expert``    TabularQ offline with Algorithm 2's reward, and μ_E (section 3.3);
 3. ``irl``       max-margin IRL, Algorithm 1, and Table 2;
 4. ``evaluate``  steps to SLAM failure of the random, expert and IRL agents (Fig. 3);
-5. ``navigate``  goal navigation on four maps with the regular, RL, IRL and oracle planners (Table 3);
+5. ``navigate``  goal navigation on four maps with the regular, RL, IRL, IRL-rich and oracle planners (Table 3);
 then :func:`sb3_slamirl.report.write_report` writes ``report.md`` with the paper's numbers side by side.
 
 A stage whose artefacts are present and readable is reused, not recomputed, and the report says so;
@@ -16,7 +16,6 @@ navigation runs are reused one by one, so an interrupted reproduction continues 
 
 from __future__ import annotations
 
-import inspect
 import json
 import time
 import warnings
@@ -28,14 +27,14 @@ from typing import Any
 from sb3_slamirl.artifacts import LEARNT_PLANNERS, RICH_MODEL, load_model, load_threshold
 from sb3_slamirl.data.collect import CollectConfig, collect
 from sb3_slamirl.envs import PAPER_MAPS, make_map
-from sb3_slamirl.episodes import EpisodePool, cached_model, portable
+from sb3_slamirl.episodes import EpisodePool, portable
 from sb3_slamirl.evaluation import EvaluateConfig, evaluate
 from sb3_slamirl.expert import ExpertConfig, train_expert
 from sb3_slamirl.io import read_json, readable, write_json
 from sb3_slamirl.irl.rich import write_rich_model
 from sb3_slamirl.irl.run import IRLRunConfig, run_irl
 from sb3_slamirl.navigation.certify import DEFAULT_OUT as CERTIFY_OUT
-from sb3_slamirl.navigation.run import PLANNERS, collection_env_settings, navigate
+from sb3_slamirl.navigation.run import PLANNERS, collection_env_settings, default_run_settings, navigation_job
 
 NAV_MAPS = PAPER_MAPS
 
@@ -121,26 +120,6 @@ QUICK = (
 )
 PROFILES = {"quick": QUICK, "full": FULL, "paper": PAPER}
 """Profiles by name: ``quick`` for a smoke run, ``full`` for this machine, ``paper`` for the paper's scale."""
-
-
-def navigation_run(
-    map_name: str,
-    planner: str,
-    seed: int,
-    model_ref: tuple | None,
-    threshold: float | None,
-    data_dir: str,
-    out: str,
-) -> dict[str, Any]:
-    """One ``slamirl navigate`` run, its result written to ``out`` at once (a pool job).
-
-    :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for the
-        ``regular`` and ``oracle`` planners.
-    """
-    model = None if model_ref is None else cached_model(model_ref)
-    result = navigate(map_name, planner, seed=seed, model=model, threshold=threshold, data_dir=data_dir).to_dict()
-    write_json(Path(out), result)
-    return result
 
 
 DEFAULT_WORKERS = 2
@@ -301,7 +280,13 @@ class Reproduction:
         paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
         todo = [i for i, path in enumerate(paths) if not readable(path)]
         # The oracle's runs depend on the map and the seed alone: take them from a certification of the same maps.
-        certified = [i for i in todo if runs[i][1] == "oracle" and self._reuse_certified(*runs[i], paths[i])]
+        expected = default_run_settings(**collection_env_settings(self.data_dir))
+        fingerprints = {m: make_map(m).fingerprint() for m in p.nav_maps}
+        certified = [
+            i
+            for i in todo
+            if runs[i][1] == "oracle" and self._reuse_certified(*runs[i], paths[i], fingerprints[runs[i][0]], expected)
+        ]
         todo = [i for i in todo if i not in certified]
         if certified:
             self.reused.append(f"{len(certified)} oracle runs from {self.certify_dir}")
@@ -320,11 +305,12 @@ class Reproduction:
         for i in todo:
             map_name, planner, seed = runs[i]
             ref, threshold = models.get(planner), thresholds.get(planner)
-            jobs.append((map_name, planner, self.seed + seed, ref, threshold, str(self.data_dir), str(paths[i])))
+            options = {"threshold": threshold, "data_dir": str(self.data_dir)}
+            jobs.append((str(paths[i]), map_name, planner, self.seed + seed, ref, options))
         n_reused = len(runs) - len(todo) - len(certified)
         bar = tqdm(total=len(runs), initial=n_reused, desc="navigate", unit="run")
         with EpisodePool(self.workers) as pool:
-            pool.map(navigation_run, jobs, on_result=lambda i, result: bar.update())
+            pool.map(navigation_job, jobs, on_result=lambda i, result: bar.update())
         bar.close()
         if n_reused == len(runs):
             self.reused.append("navigate")
@@ -335,27 +321,19 @@ class Reproduction:
             self._add_compute_seconds("navigate", self.timings["navigate"])
         return [read_json(path) for path in paths]
 
-    def _reuse_certified(self, map_name: str, planner: str, seed: int, path: Path) -> bool:
-        """Copy the certification's run of ``map_name`` and ``seed`` to ``path`` if it is the run this one would be."""
+    def _reuse_certified(
+        self, map_name: str, planner: str, seed: int, path: Path, fingerprint: str, settings: dict[str, Any]
+    ) -> bool:
+        """Copy the certification's run of ``map_name`` and ``seed`` to ``path`` if it is the run this one
+        would be: the same map (its ``fingerprint``) and the same :func:`run_settings` (``settings``)."""
         if self.certify_dir is None:
             return False
         source = self.certify_dir / "runs" / f"{map_name}_{planner}_seed{self.seed + seed}.json"
         if not readable(source):
             return False
         result = read_json(source)
-        defaults = {k: v.default for k, v in inspect.signature(navigate).parameters.items()}
-        expected = {
-            **collection_env_settings(self.data_dir),
-            "actuation_noise": defaults["actuation_noise"],
-            "start_jitter": list(defaults["start_jitter"]),
-            "start": defaults["start"],
-            "goal": defaults["goal"],
-            "goal_radius": defaults["goal_radius"],
-        }
-        settings = result.get("settings", {})
-        if result.get("map_fingerprint") != make_map(map_name).fingerprint() or any(
-            settings.get(k) != v for k, v in expected.items()
-        ):
+        recorded = result.get("settings", {})
+        if result.get("map_fingerprint") != fingerprint or any(recorded.get(k) != v for k, v in settings.items()):
             return False
         write_json(path, result)
         return True

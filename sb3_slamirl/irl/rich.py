@@ -14,7 +14,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from sb3_slamirl.artifacts import RICH_MODEL, collection_config, expert_failure_model, resolve_dataset
+from sb3_slamirl.artifacts import RICH_MODEL, expert_failure_model, resolve_dataset
 from sb3_slamirl.envs import RichDiscretizer, make_env
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES
 from sb3_slamirl.io import read_json
@@ -29,7 +29,6 @@ def learn_rich_model(
     seed: int = 0,
     n_fov_bins: int = 10,
     n_inlier_bins: int = 3,
-    env_config: dict[str, Any] | None = None,
 ) -> Any:
     """TabularQ learnt offline with reward ``w · φ`` over a :class:`RichDiscretizer` fitted to ``data``.
 
@@ -40,11 +39,10 @@ def learn_rich_model(
     :param seed: seed of the model.
     :param n_fov_bins: ΔFOV bins of the state.
     :param n_inlier_bins: tracked-points bins of the state.
-    :param env_config: env settings giving the spaces (the collection's); the env is closed again.
     """
     discretizer = RichDiscretizer.from_data(data.observations, data.next_observations, n_fov_bins, n_inlier_bins)
-    # The env only gives the spaces: the smallest image keeps its construction cheap.
-    env = make_env("map1", {**(env_config or {}), "width": 64, "height": 48})
+    # The env only gives the spaces, which no setting changes: the smallest image keeps it cheap.
+    env = make_env("map1", {"width": 64, "height": 48})
     try:
         absorbing = ABSORBING_FAILURE_FEATURES if failure == "absorbing" else None
         learner = OfflineTabularLearner(env, data, gamma, absorbing_features=absorbing, discretizer=discretizer)
@@ -71,7 +69,6 @@ def write_rich_model(irl_dir: str | os.PathLike, expert_dir: str | os.PathLike, 
         summary["best_weights"],
         float(expert["gamma"]),
         expert_failure_model(expert_dir, expert),
-        env_config={k: v for k, v in collection_config(data_dir).items() if k == "frames_per_step"},
     )
     path = Path(irl_dir) / RICH_MODEL
     model.save(path)

@@ -85,17 +85,6 @@ def certification_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def certification_run(
-    map_source: str, planner: str, seed: int, out: str, env_kwargs: dict[str, Any], actuation_noise: float
-) -> dict[str, Any]:
-    """One refereed navigation run, its result written to ``out`` at once (a pool job)."""
-    from sb3_slamirl.navigation.run import navigate
-
-    result = navigate(map_source, planner, seed=seed, env_kwargs=env_kwargs, actuation_noise=actuation_noise).to_dict()
-    write_json(Path(out), result)
-    return result
-
-
 def certify(
     maps: list[str] | tuple[str, ...] = PAPER_MAPS,
     runs: int = 10,
@@ -123,6 +112,7 @@ def certify(
 
     from sb3_slamirl.envs.maps import load_map_spec
     from sb3_slamirl.episodes import EpisodePool
+    from sb3_slamirl.navigation.run import navigation_job
 
     if int(runs) != runs or runs < 1:
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
@@ -142,10 +132,11 @@ def certify(
                 path = out / "runs" / f"{name}_{planner}_seed{s}.json"
                 paths.append(path)
                 if not readable(path):
-                    jobs.append((str(source), planner, s, str(path), dict(env_kwargs or {}), float(actuation_noise)))
+                    options = {"env_kwargs": dict(env_kwargs or {}), "actuation_noise": float(actuation_noise)}
+                    jobs.append((str(path), str(source), planner, s, None, options))
     bar = tqdm(total=len(paths), initial=len(paths) - len(jobs), desc="certify", unit="run")
     with EpisodePool(workers) as pool:
-        pool.map(certification_run, jobs, on_result=lambda i, result: bar.update())
+        pool.map(navigation_job, jobs, on_result=lambda i, result: bar.update())
     bar.close()
     rows = success_table([read_json(p, "navigation result") for p in paths])
     write_json(out / "certification.json", rows)

@@ -206,11 +206,13 @@ class WaypointFollower:
         penalty = self._penalty_grid[row, col].max(axis=-1)
         return penalty + COLLISION_PENALTY * (self._bumped(start, ends) & (penalty < COLLISION_PENALTY))
 
-    def _step_cost(self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Poses after each action from ``start`` and their cost: distance to ``point``, heading
-        misalignment with ``tangent``, and a penalty for an arc that meets a wall."""
-        ends = self._ends(start)
-        return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends)
+    def _step_cost(
+        self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray, actions: np.ndarray | slice = slice(None)
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Poses after each of ``actions`` (default all) from ``start`` and their cost: distance to ``point``,
+        heading misalignment with ``tangent``, and a penalty for an arc that meets a wall."""
+        ends = self._ends(start, actions)
+        return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends, actions)
 
     def _least_step_cost(
         self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, allowed: np.ndarray, keep: int = 6
@@ -295,9 +297,7 @@ class WaypointFollower:
         """
         if len(targets) == 1:
             return self._least_step_cost(poses, *targets[0], allowed)
-        candidates = np.flatnonzero(allowed)
-        ends = self._ends(poses, candidates)
-        cost = self._cheap_cost(ends, *targets[0]) + self._wall_penalty(poses, ends, candidates)
+        ends, cost = self._step_cost(poses, *targets[0], np.flatnonzero(allowed))
         order = np.argsort(cost, axis=1, kind="stable")
         rows = np.arange(len(poses))[:, None]
         first = order[:, :keep]

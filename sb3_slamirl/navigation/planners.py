@@ -351,11 +351,8 @@ class OraclePlanner(RegularPlanner):
         self.n_simulations = 0  # simulated steps over the whole run
         self._budget = 0
 
-    def _candidates(self, pose: np.ndarray, penalise_repeats: bool) -> list[int]:
-        assert self.follower is not None
-        costs = self.follower.costs(pose)
-        if penalise_repeats:
-            costs = costs + self._repeat_penalty(pose)
+    def _candidates(self, costs: np.ndarray) -> list[int]:
+        """Up to ``breadth`` distinct, wall-free actions, lowest path cost first."""
         chosen: list[int] = []
         for action in np.argsort(costs, kind="stable"):
             # A wall-bound motion only stops the robot short: never worth a simulation.
@@ -370,16 +367,16 @@ class OraclePlanner(RegularPlanner):
                 chosen.append(int(action))
         return chosen
 
-    def _best_first(self, pose: np.ndarray, depth: int, penalise_repeats: bool) -> tuple[int | None, int]:
-        """The first candidate from the env's current state whose best continuation keeps the tracker OK
-        for ``depth`` steps, else the one that kept it longest, and how many steps that was.
+    def _best_first(self, costs: np.ndarray, depth: int) -> tuple[int | None, int]:
+        """The first candidate from the env's current state, by ``costs``, whose best continuation keeps the
+        tracker OK for ``depth`` steps, else the one that kept it longest, and how many steps that was.
 
         Every simulated step is undone: the env and the follower's progress are left as found.
         """
         assert self.follower is not None
         node, progress = self.env.snapshot(), self.follower.progress
         chosen, chosen_steps = None, 0
-        for action in self._candidates(pose, penalise_repeats):
+        for action in self._candidates(costs):
             if self._budget <= 0:
                 break
             self._budget -= 1
@@ -388,7 +385,10 @@ class OraclePlanner(RegularPlanner):
             steps = 0
             if not terminated and info["tracker_state"] == "OK" and info["n_inliers"] >= self.min_inliers:
                 reached = math.dist(info["pose_gt"][:2], self.goal) <= self.goal_radius
-                steps = depth if reached or depth == 1 else 1 + self._best_first(info["pose_gt"], depth - 1, False)[1]
+                if reached or depth == 1:
+                    steps = depth
+                else:
+                    steps = 1 + self._best_first(self.follower.costs(info["pose_gt"]), depth - 1)[1]
             self.env.restore(node)
             self.follower.progress = progress
             if chosen is None or steps > chosen_steps:
@@ -408,12 +408,13 @@ class OraclePlanner(RegularPlanner):
             self.plan(pose)
         assert self.follower is not None
         pose = np.asarray(pose, dtype=float)
-        preferred = self.follower.best(pose)
+        costs = self.follower.costs(pose)
+        preferred = int(np.argmin(costs))  # the regular planner's choice (follower.best)
         recorder = getattr(self.env, "recorder", None)
         self.env.recorder = None  # simulated steps are not part of the run's recording
         self._budget = self.max_simulations
         try:
-            chosen, chosen_steps = self._best_first(pose, self.depth, penalise_repeats=True)
+            chosen, chosen_steps = self._best_first(costs + self._repeat_penalty(pose), self.depth)
         finally:
             self.env.recorder = recorder
         action = preferred if chosen is None else chosen

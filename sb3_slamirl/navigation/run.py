@@ -3,7 +3,8 @@
 The robot starts near the map's named start (moved by up to :data:`START_JITTER` by the run's
 seed, so that runs differ), plans a global path on the floor plan and follows it on its own pose
 estimate (odometry by default, the tracker's estimate when asked). The ``rl`` and ``irl`` planners
-gate every action by the expert's or the IRL agent's Q. The ``oracle`` planner is Table 3's upper
+gate every action by the expert's or the IRL agent's Q (``irl-rich``: the IRL reward over a richer
+state, :mod:`sb3_slamirl.irl.rich`). The ``oracle`` planner is Table 3's upper
 bound, not a robot's planner: it drives on the true pose and simulates its candidate motions on
 env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground truth referees the run:
 
@@ -18,6 +19,7 @@ env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground 
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -28,7 +30,9 @@ import numpy as np
 
 from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, collection_config, load_model, load_threshold
 from sb3_slamirl.envs import load_map_spec, make_env
+from sb3_slamirl.episodes import cached_model
 from sb3_slamirl.errors import TrackerInitError
+from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
 
@@ -47,7 +51,7 @@ class NavigationResult:
     """The outcome of one navigation run.
 
     :param map_name: the map.
-    :param planner: ``regular``, ``rl``, ``irl`` or ``oracle``.
+    :param planner: one of :data:`PLANNERS`.
     :param seed: the env's reset seed (start jitter and actuation noise).
     :param success: whether the robot truly reached the goal before SLAM was lost.
     :param reason: why the run ended (see the module docstring).
@@ -128,7 +132,7 @@ def navigate(
 
     :param map_name: ``map1`` to ``map4``, another map the env knows, a ``MapSpec`` or the path of a
         ``.json`` / ``.py`` map file (:func:`sb3_slamirl.envs.maps.load_map_spec`).
-    :param planner: ``regular``, ``rl``, ``irl`` or ``oracle``.
+    :param planner: one of :data:`PLANNERS`.
     :param seed: the env's reset seed (start jitter and actuation noise).
     :param model: the SLAM-safe planner's model or a path to it; None loads
         :func:`sb3_slamirl.artifacts.default_model_path`.
@@ -213,10 +217,9 @@ def navigate(
         if recorder is not None:
             recorder.log_path(path.points)
         tracker_pose = TrackerPose()
-        belief = start_pose if obs is None else odometry_pose(obs, start_pose)
-        if planner == "oracle":
-            belief = np.asarray(info["pose_gt"], dtype=float)
         truth = np.asarray(info["pose_gt"], dtype=float)
+        # The oracle drives on the truth; every other planner on what the robot has.
+        belief = truth if planner == "oracle" or obs is None else odometry_pose(obs, start_pose)
         traj_gt, traj_belief = [tuple(truth[:2])], [tuple(belief[:2])]
         n_replans_logged, decision_time = 0, 0.0
         while obs is not None and steps < max_steps:
@@ -231,12 +234,13 @@ def navigate(
             n_unsafe += int(not decision.safe)
             obs, _, terminated, _, info = env.step(decision.action)
             steps += 1
-            belief = odometry_pose(obs, start_pose)
-            if pose_source == "tracker":
-                belief = tracker_pose.update(info["T_wc_est"], belief)
             truth = np.asarray(info["pose_gt"], dtype=float)
             if planner == "oracle":
                 belief = truth
+            else:
+                belief = odometry_pose(obs, start_pose)
+                if pose_source == "tracker":
+                    belief = tracker_pose.update(info["T_wc_est"], belief)
             traj_gt.append(tuple(truth[:2]))
             traj_belief.append(tuple(belief[:2]))
             if terminated:
@@ -283,14 +287,73 @@ def navigate(
         decision_time_s=decision_time,
         map_fingerprint=spec.fingerprint(),
         settings={
-            "width": unwrapped.world.width,
-            "height": unwrapped.world.height,
-            "frames_per_step": unwrapped.frames_per_step,
-            "actuation_noise": unwrapped.actuation_noise,
-            "start_jitter": list(unwrapped.start_jitter),
-            "start": start,
-            "goal": goal,
-            "goal_radius": goal_radius,
+            **run_settings(
+                unwrapped.world.width,
+                unwrapped.world.height,
+                unwrapped.frames_per_step,
+                unwrapped.actuation_noise,
+                unwrapped.start_jitter,
+                start,
+                goal,
+                goal_radius,
+            ),
             "max_steps": max_steps,
         },
     )
+
+
+def run_settings(
+    width: int,
+    height: int,
+    frames_per_step: int,
+    actuation_noise: float,
+    start_jitter: tuple[float, float],
+    start: str,
+    goal: str,
+    goal_radius: float,
+) -> dict[str, Any]:
+    """What decides a navigation run besides its map, planner, model and seed, as its result records it."""
+    return {
+        "width": int(width),
+        "height": int(height),
+        "frames_per_step": int(frames_per_step),
+        "actuation_noise": float(actuation_noise),
+        "start_jitter": [float(v) for v in start_jitter],
+        "start": start,
+        "goal": goal,
+        "goal_radius": float(goal_radius),
+    }
+
+
+def default_run_settings(width: int, height: int, frames_per_step: int) -> dict[str, Any]:
+    """The :func:`run_settings` of a :func:`navigate` call on these env settings with every other default."""
+    defaults = {name: p.default for name, p in inspect.signature(navigate).parameters.items()}
+    return run_settings(
+        width,
+        height,
+        frames_per_step,
+        defaults["actuation_noise"],
+        defaults["start_jitter"],
+        defaults["start"],
+        defaults["goal"],
+        defaults["goal_radius"],
+    )
+
+
+def navigation_job(
+    out: str, map_source: str, planner: str, seed: int, model_ref: tuple | None, options: dict[str, Any]
+) -> dict[str, Any]:
+    """One :func:`navigate` run, its result written to ``out`` at once (a pool job of reproduce and certify).
+
+    :param out: the result's JSON file.
+    :param map_source: a map name or map file.
+    :param planner: one of :data:`PLANNERS`.
+    :param seed: the run's seed.
+    :param model_ref: the planner's model as :func:`sb3_slamirl.episodes.portable` gives it; None for the
+        ``regular`` and ``oracle`` planners.
+    :param options: further :func:`navigate` keyword arguments (e.g. ``threshold``, ``data_dir``, ``env_kwargs``).
+    """
+    model = None if model_ref is None else cached_model(model_ref)
+    result = navigate(map_source, planner, seed=seed, model=model, **options).to_dict()
+    write_json(Path(out), result)
+    return result
