@@ -34,7 +34,13 @@ from sb3_slamirl.io import read_json, readable, write_json
 from sb3_slamirl.irl.rich import write_rich_model
 from sb3_slamirl.irl.run import IRLRunConfig, run_irl
 from sb3_slamirl.navigation.certify import DEFAULT_OUT as CERTIFY_OUT
-from sb3_slamirl.navigation.run import PLANNERS, collection_env_settings, default_run_settings, navigation_job
+from sb3_slamirl.navigation.run import (
+    PLANNERS,
+    START_JITTER,
+    collection_env_settings,
+    default_run_settings,
+    navigation_job,
+)
 
 NAV_MAPS = PAPER_MAPS
 
@@ -56,6 +62,8 @@ class Profile:
     :param eval_max_steps: step cap of Fig. 3's episodes (the paper's 200: fewer censor the long-lived agents).
     :param nav_maps: maps of Table 3.
     :param nav_runs: seeded runs per map and planner (the paper: 10).
+    :param collect_start_jitter: ``(metres, degrees)`` by which each logged episode's start moves from
+        the map's start; Table 3 starts its runs jittered alike, so the data covers their situations.
     """
 
     n_transitions: int
@@ -71,6 +79,7 @@ class Profile:
     nav_maps: tuple[str, ...]
     nav_runs: int
     eval_max_steps: int = 200
+    collect_start_jitter: tuple[float, float] = START_JITTER
 
 
 PAPER = Profile(  # the paper's scale; on 2 cores many hours, dominated by μ episodes of up to 200 steps
@@ -212,7 +221,12 @@ class Reproduction:
         summary = self.data_dir / "summary.json"
         done = readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
         config = CollectConfig(
-            maps=tuple(p.collect_maps), seed=self.seed, width=p.width, height=p.height, max_steps=p.max_steps
+            maps=tuple(p.collect_maps),
+            seed=self.seed,
+            width=p.width,
+            height=p.height,
+            max_steps=p.max_steps,
+            start_jitter=p.collect_start_jitter,
         )
         self._stage("collect", done, config, lambda: collect(self.data_dir, p.n_transitions, config, self.workers))
 
