@@ -11,6 +11,9 @@ Tabular action ``t``: direction forward for ``t < 20`` and backward otherwise; |
 Bin ``k`` holds turns with ``1.5 k <= |Δθ| < 1.5 (k + 1)``. The env's turns are 0° to 27°, so bins 0
 to 18 each hold one magnitude (bin 0: straight; bins 1 to 18: ±1.5 k°); bin 19 (28.5° to 30°) holds
 none and executes as the largest turn, 27°.
+
+:class:`RichDiscretizer` goes beyond the paper: tracked points × the last motion, over the env's
+signed actions.
 """
 
 from __future__ import annotations
@@ -30,6 +33,8 @@ N_TURN_BINS = 20
 
 TURN_BIN_DEG = DELTA_THETA_RANGE_DEG / N_TURN_BINS
 """Width of a |Δθ| bin: 1.5°."""
+
+_ODOM_TURN_SCALE_DEG = DELTA_THETA_RANGE_DEG  # observation index 7 is the last step's Δθ / 30°
 
 
 def fit_fov_cap(delta_fov: Any, quantile: float = 0.99) -> int:
@@ -115,62 +120,122 @@ class TableOneDiscretizer:
         return (direction_offset + turns).astype(np.int64)
 
 
-class RichDiscretizer(TableOneDiscretizer):
-    """Table 1's actions over a richer state, beyond the paper: ΔFOV bin × tracked-points bin.
+LAST_TURN_EDGES_DEG = (-17.25, -9.75, -2.25, 2.25, 9.75, 17.25)
+"""Edges of the rich state's bins of signed turns, between the env's 1.5° steps so the bins mirror each
+other: 7 bins, [-1.5°, 1.5°] the straight one, [18°, 27°] the sharpest."""
 
-    ΔFOV alone cannot tell a step that kept 40 of 300 tracked points from one that kept 40 of 45;
-    the number of pose inliers of the last frame (observation index 1) can. The state is the ΔFOV
-    bin among ``n_fov_bins`` equal bins up to ``fov_cap``, times the tracked-points bin cut at
-    ``inlier_edges`` (a count equal to an edge falls below it).
 
-    :param fov_cap: ΔFOV of the last bin, as in :class:`TableOneDiscretizer`.
-    :param inlier_edges: increasing tracked-point counts that cut the bins, e.g. the data's terciles.
-    :param n_fov_bins: ΔFOV bins, at most 20 (fewer keep the larger table filled from the same data).
+class RichDiscretizer:
+    """A state beyond the paper's: tracked points × the last motion, over signed actions.
+
+    The logged data says what breaks our tracker: a step that changes the turn by more than 20°
+    from the step before fails 5 to 10 times as often as one that keeps it (its motion model
+    predicts the next frame from the last motion), and a frame with few pose inliers is close to
+    LOST whatever comes next. Table 1's ΔFOV alone sees neither, and its columns fold left and
+    right turns together, which cannot tell turning on from turning back. So:
+
+    - the state is the tracked-points bin of the last frame (observation index 1, cut at
+      ``inlier_edges``) × the last step's direction (observation index 6; the reset's careful
+      motion counts as forward) × its signed turn (index 7) in the bins of ``turn_edges_deg``;
+    - the columns are direction × signed turn in the same bins, so a state and a column meet in
+      how much the motion changes.
+
+    The next state after an action is known but for the tracked points: the planner's look-ahead
+    uses that (:class:`sb3_slamirl.navigation.planners.SlamSafePlanner`). For the cells the data
+    visits rarely, :meth:`cell_features` gives the SGD fill a model of how failures arise.
+
+    :param inlier_edges: increasing tracked-point counts that cut the bins (a count equal to an edge
+        falls below it), e.g. the data's quantiles (:meth:`from_data`).
+    :param turn_edges_deg: increasing signed-turn edges of the last step, degrees.
     """
 
-    def __init__(self, fov_cap: int, inlier_edges: Any, n_fov_bins: int = 10) -> None:
-        super().__init__(fov_cap)
-        edges = np.asarray(inlier_edges, dtype=np.float64).reshape(-1)
-        if not len(edges) or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
-            raise ValueError(f"inlier_edges must be finite and increasing, got {inlier_edges!r}")
-        if int(n_fov_bins) != n_fov_bins or not 1 <= n_fov_bins <= N_STATE_BINS:
-            raise ValueError(f"n_fov_bins must be an integer in [1, {N_STATE_BINS}], got {n_fov_bins!r}")
-        self.inlier_edges = edges
-        self.n_fov_bins = int(n_fov_bins)
-        self.n_states = self.n_fov_bins * (len(edges) + 1)
+    def __init__(self, inlier_edges: Any, turn_edges_deg: Any = LAST_TURN_EDGES_DEG) -> None:
+        self.inlier_edges = _increasing(inlier_edges, "inlier_edges")
+        self.turn_edges_deg = _increasing(turn_edges_deg, "turn_edges_deg")
+        self.n_inlier_bins = len(self.inlier_edges) + 1
+        self.n_turn_bins = len(self.turn_edges_deg) + 1
+        self.n_states = self.n_inlier_bins * 2 * self.n_turn_bins
+        self.n_actions = 2 * self.n_turn_bins
+        turn_bins = self._turn_bins(TURNS_DEG)
+        self._columns = np.concatenate([turn_bins, self.n_turn_bins + turn_bins])  # of the 74 env actions
+        if len(np.unique(self._columns)) != self.n_actions:
+            raise ValueError(f"turn_edges_deg {self.turn_edges_deg.tolist()} leave a bin that no env turn falls in")
 
     @classmethod
-    def from_data(
-        cls, observations: Any, next_observations: Any, n_fov_bins: int = 10, n_inlier_bins: int = 3
-    ) -> RichDiscretizer:
-        """Cuts fitted to logged transitions: the ΔFOV cap by :func:`fit_fov_cap`, the tracked-points
-        bins at equal-count quantiles of the observed states.
+    def from_data(cls, observations: Any, inlier_quantiles: Any = (0.1, 0.5)) -> RichDiscretizer:
+        """Tracked-points bins cut at quantiles of logged observations: by default the frames with the
+        fewest inliers (the tenth that fail most), and the rest split at the median.
 
         :param observations: the dataset's observations ``(N, 14)``.
-        :param next_observations: its next observations, whose ΔFOV the steps produced.
-        :param n_fov_bins: ΔFOV bins.
-        :param n_inlier_bins: tracked-points bins.
+        :param inlier_quantiles: increasing quantiles in (0, 1) of the tracked points.
         """
         obs = np.asarray(observations, dtype=np.float64)
-        nxt = np.asarray(next_observations, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] < 8 or not len(obs):
+            raise ValueError(f"observations must be (N, 14) env vectors, got shape {obs.shape}")
         tracked = np.round(obs[:, 1] * FOV_CAP)
-        edges = np.unique(np.quantile(tracked, np.linspace(0, 1, n_inlier_bins + 1)[1:-1]))
-        return cls(fit_fov_cap(np.round(nxt[:, 0] * FOV_CAP)), edges, n_fov_bins)
+        return cls(np.unique(np.quantile(tracked, np.asarray(inlier_quantiles, dtype=np.float64))))
 
     def __repr__(self) -> str:
-        edges = self.inlier_edges.tolist()
-        return f"{type(self).__name__}(fov_cap={self.fov_cap}, inlier_edges={edges}, n_fov_bins={self.n_fov_bins})"
+        edges, turns = self.inlier_edges.tolist(), self.turn_edges_deg.tolist()
+        return f"{type(self).__name__}(inlier_edges={edges}, turn_edges_deg={turns})"
 
     def state(self, obs: Any) -> int:
-        """The table row of an env observation: ΔFOV bin × tracked-points bin.
+        """The table row of an env observation: tracked-points bin × last direction × last-turn bin.
 
-        :param obs: the env's observation; index 0 is the capped ΔFOV, index 1 the tracked points / 600.
+        :param obs: the env's observation (indices 1, 6 and 7 are read).
         """
-        vector = _vector(obs)
-        delta_fov = round(vector[0] * FOV_CAP)
-        fov = int(np.clip(delta_fov * self.n_fov_bins // self.fov_cap, 0, self.n_fov_bins - 1))
-        tracked = int(np.searchsorted(self.inlier_edges, round(vector[1] * FOV_CAP), side="left"))
-        return fov * (len(self.inlier_edges) + 1) + tracked
+        return int(self.states(_vector(obs)[None, :])[0])
+
+    def states(self, batch: Any) -> np.ndarray:
+        """:meth:`state` of each row of a batch of observations ``(N, 14)``."""
+        vectors = np.asarray(batch, dtype=np.float64).reshape(len(batch), -1)
+        if not np.all(np.isfinite(vectors[:, [1, 6, 7]])):
+            raise ValueError("observation indices 1, 6 and 7 must be finite")
+        tracked = np.searchsorted(self.inlier_edges, np.round(vectors[:, 1] * FOV_CAP), side="left")
+        backward = (vectors[:, 6] < 0).astype(np.int64)
+        turn = self._turn_bins(vectors[:, 7] * _ODOM_TURN_SCALE_DEG)
+        return (tracked * 2 + backward) * self.n_turn_bins + turn
+
+    def _turn_bins(self, turns_deg: np.ndarray) -> np.ndarray:
+        # Rounded first: a turn read back from float32 (k · 1.5° / 30°) must not slip across an edge.
+        return np.searchsorted(self.turn_edges_deg, np.round(turns_deg, 6), side="left")
+
+    def action(self, env_action: int) -> int:
+        """The column of an env action: direction × signed-turn bin (backward from ``n_turn_bins``).
+
+        :param env_action: index of the env's ``Discrete(74)``.
+        """
+        return int(self._columns[_check(env_action, N_ACTIONS, "env action")])
+
+    def env_actions(self, tabular_action: int) -> np.ndarray:
+        """The env actions of a column: every signed turn of its bin, in its direction."""
+        return np.flatnonzero(self._columns == _check(tabular_action, self.n_actions, "tabular action"))
+
+    def cell_features(self) -> np.ndarray:
+        """Regression features of every table cell ``(n_states * n_actions, k)``, row-major like the table.
+
+        One-hot state and action (the paper's additive fill) plus how the action changes the last
+        motion: the turn change between the bins' middles (and its square), a reversal, and both
+        scaled by a low-inlier state, so the fill can carry what the well-visited cells show about
+        motion changes to the rare ones.
+        """
+        s_idx, a_idx = np.divmod(np.arange(self.n_states * self.n_actions), self.n_actions)
+        centres = np.array([TURNS_DEG[self._columns[:N_TURNS] == k].mean() for k in range(self.n_turn_bins)])
+        change = np.abs(centres[a_idx % self.n_turn_bins] - centres[s_idx % self.n_turn_bins]) / DELTA_THETA_RANGE_DEG
+        reversal = (a_idx // self.n_turn_bins != (s_idx // self.n_turn_bins) % 2).astype(np.float64)
+        low = (s_idx // (2 * self.n_turn_bins) == 0).astype(np.float64)
+        one_hot = np.zeros((len(s_idx), self.n_states + self.n_actions))
+        one_hot[np.arange(len(s_idx)), s_idx] = 1.0
+        one_hot[np.arange(len(s_idx)), self.n_states + a_idx] = 1.0
+        motion = np.stack([change, change**2, reversal, low * change, low * reversal], axis=1)
+        return np.concatenate([one_hot, motion], axis=1)
+
+
+def _increasing(values: Any, label: str) -> np.ndarray:
+    edges = np.asarray(values, dtype=np.float64).reshape(-1)
+    if not len(edges) or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
+        raise ValueError(f"{label} must be finite and increasing, got {values!r}")
+    return edges
 
 
 def _vector(obs: Any) -> np.ndarray:

@@ -63,6 +63,7 @@ def fit_table(
     tol: float,
     fill: bool,
     seed: int | None,
+    cell_features: np.ndarray | None = None,
 ) -> tuple[int, float, np.ndarray, np.ndarray]:
     """Learn the table ``q`` (in place) from transitions given as table cells.
 
@@ -95,14 +96,23 @@ def fit_table(
         max_change = float(np.abs(delta).max())
         if max_change <= tol:
             break
-    filled = sgd_fill(q, cell, step_rewards, reliable, seed) if fill else np.zeros(q.shape, dtype=bool)
+    filled = sgd_fill(q, cell, step_rewards, reliable, seed, cell_features) if fill else np.zeros(q.shape, dtype=bool)
     return sweeps, max_change, visits, filled
 
 
 def sgd_fill(
-    q: np.ndarray, cell: np.ndarray, step_rewards: np.ndarray, reliable: np.ndarray, seed: int | None
+    q: np.ndarray,
+    cell: np.ndarray,
+    step_rewards: np.ndarray,
+    reliable: np.ndarray,
+    seed: int | None,
+    cell_features: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Set the entries of ``q`` that are not ``reliable`` by SGD regression; return the mask of those set."""
+    """Set the entries of ``q`` that are not ``reliable`` by SGD regression; return the mask of those set.
+
+    :param cell_features: regression features of every cell ``(q.size, k)``, row-major like ``q``
+        (a discretiser's ``cell_features()``); None regresses on one-hot (state, action) codes.
+    """
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.linear_model import SGDRegressor
 
@@ -110,12 +120,17 @@ def sgd_fill(
     rare = ~reliable
     if not rare.any():
         return rare
-    # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
-    # from the well-visited entries to the rare ones of the same row or column.
-    codes = np.zeros((q.size, n_states + n_actions))
-    s_idx, a_idx = np.divmod(np.arange(q.size), n_actions)
-    codes[np.arange(q.size), s_idx] = 1.0
-    codes[np.arange(q.size), n_states + a_idx] = 1.0
+    if cell_features is None:
+        # One-hot (state, action) codes: an additive model Q(s, a) ≈ f(s) + g(a) that generalises
+        # from the well-visited entries to the rare ones of the same row or column.
+        codes = np.zeros((q.size, n_states + n_actions))
+        s_idx, a_idx = np.divmod(np.arange(q.size), n_actions)
+        codes[np.arange(q.size), s_idx] = 1.0
+        codes[np.arange(q.size), n_states + a_idx] = 1.0
+    else:
+        codes = np.asarray(cell_features, dtype=np.float64)
+        if codes.ndim != 2 or len(codes) != q.size or not np.all(np.isfinite(codes)):
+            raise ValueError(f"cell_features must be finite, shape ({q.size}, k), got shape {codes.shape}")
     visits = np.bincount(cell, minlength=q.size)
     seen = visits > 0
     mean_reward = np.bincount(cell, weights=step_rewards, minlength=q.size)[seen] / visits[seen]

@@ -420,6 +420,8 @@ class TabularQ(BaseAlgorithm):
             tol,
             fill,
             seed,
+            # A discretiser may know more about its cells than their row and column (RichDiscretizer).
+            getattr(self.discretizer, "cell_features", lambda: None)(),
         )
         report = OfflineReport(n, sweeps, max_change, visits, filled, time.perf_counter() - start)
         if self.verbose >= 1:

@@ -2,7 +2,7 @@
 
 From one collection, learns the expert's TabularQ (Algorithm 2's reward, absorbing failure) over
 each state discretisation: the paper's Table 1 (ΔFOV cap 600), Table 1 with the cap fitted to the
-data (``fit_fov_cap``) and the richer ΔFOV × tracked-points state (``RichDiscretizer.from_data``).
+data (``fit_fov_cap``) and the richer tracked-points × last-motion state (``RichDiscretizer.from_data``).
 It prints, per state, the share of Q entries the SGD fill had to guess and the state occupancy,
 then the success of the ``rl`` SLAM-safe planner over seeded runs per map (jittered starts,
 actuation noise, thresholds chosen on the same transitions), to set beside ``slamirl certify``'s
@@ -36,7 +36,7 @@ def discretizer(kind: str, data: object) -> TableOneDiscretizer:
         return TableOneDiscretizer()
     if kind == "fitted":
         return TableOneDiscretizer(fit_fov_cap(np.round(np.asarray(data.next_observations)[:, 0] * FOV_CAP)))
-    return RichDiscretizer.from_data(data.observations, data.next_observations)
+    return RichDiscretizer.from_data(data.observations)
 
 
 def run(model_path: str, map_name: str, seed: int, data_dir: str) -> tuple[str, int, bool, str]:

@@ -1,4 +1,4 @@
-"""The ``irl-rich`` safety model: the IRL reward over ΔFOV × tracked-points states, on real logged data."""
+"""The ``irl-rich`` safety model: the IRL reward over tracked points × last-motion states, on real logged data."""
 
 from pathlib import Path
 from types import SimpleNamespace
@@ -27,7 +27,7 @@ def data():
 
 def test_rich_model_is_the_irl_reward_learnt_over_the_rich_state(data):
     model = learn_rich_model(data, WEIGHTS, 0.9, "absorbing", seed=0)
-    assert isinstance(model.discretizer, RichDiscretizer) and model.q_table.shape == (30, 40)
+    assert isinstance(model.discretizer, RichDiscretizer) and model.q_table.shape == (42, 14)
     # The same as learning TabularQ directly with w·φ, the absorbing failure paying w·φ_abs, on that state.
     env = make_env("map1", {"width": 64, "height": 48})
     direct = TabularQ("TabularPolicy", env, gamma=0.9, exploration_rate=0.05, seed=0, discretizer=model.discretizer)
@@ -42,5 +42,11 @@ def test_rich_model_is_the_irl_reward_learnt_over_the_rich_state(data):
     few, many = np.zeros(14), np.zeros(14)
     few[[0, 1]], many[[0, 1]] = (20 / 600, 10 / 600), (20 / 600, 500 / 600)
     assert model.discretizer.state(few) != model.discretizer.state(many)
-    terminal = learn_rich_model(data, WEIGHTS, 0.9, "terminal", seed=0)
-    assert not np.allclose(terminal.q_table, model.q_table)  # the failure model reaches the table
+    # The fill regresses on how an action changes the last motion: no rare cell is left at zero.
+    assert model.q_table.std() > 0
+    # The failure model reaches the cells the data visits often enough to learn (here each transition
+    # thrice, so that 240 of them fill some of the 588 cells), and the fill from them.
+    thrice = SimpleNamespace(**{k: np.concatenate([v] * 3) for k, v in vars(data).items()})
+    absorbing = learn_rich_model(thrice, WEIGHTS, 0.9, "absorbing", seed=0)
+    terminal = learn_rich_model(thrice, WEIGHTS, 0.9, "terminal", seed=0)
+    assert not np.allclose(terminal.q_table, absorbing.q_table)

@@ -75,15 +75,38 @@ def test_a_fitted_cap_narrows_the_bins():
 
 
 def test_rich_state_tells_apart_what_delta_fov_alone_cannot():
-    rich = RichDiscretizer(fov_cap=100, inlier_edges=[60, 150], n_fov_bins=5)
-    assert rich.n_states == 15 and rich.n_actions == 40
+    rich = RichDiscretizer(inlier_edges=[60, 150])
+    assert rich.n_states == 3 * 2 * 7 and rich.n_actions == 2 * 7
     # The same ΔFOV with 45 and with 300 points tracked: one Table 1 state, two rich states.
-    few, many = np.array([40 / 600, 45 / 600]), np.array([40 / 600, 300 / 600])
+    few, many = np.zeros(14), np.zeros(14)
+    few[[0, 1]], many[[0, 1]] = (40 / 600, 45 / 600), (40 / 600, 300 / 600)
     assert D.state(few) == D.state(many) and rich.state(few) != rich.state(many)
-    assert rich.state(few) == 2 * 3 + 0 and rich.state(many) == 2 * 3 + 2
-    assert rich.action(encode_action(-1, 4.5)) == D.action(encode_action(-1, 4.5))
-    obs = np.column_stack([np.arange(0, 200) / 600, np.tile([30, 90, 300], 67)[:200] / 600])
-    fitted = RichDiscretizer.from_data(obs, obs, n_fov_bins=4, n_inlier_bins=3)
-    assert fitted.n_states == 12 and len({fitted.state(o) for o in obs}) == 12
+    # After a 20° left turn and after a 20° right turn: one Table 1 state, two rich states.
+    left, right = many.copy(), many.copy()
+    left[[6, 7]], right[[6, 7]] = (1, 20 / 30), (1, -20 / 30)
+    assert D.state(left) == D.state(right) and rich.state(left) != rich.state(right)
+    assert rich.state(many) == (2 * 2 + 0) * 7 + 3  # most tracked, forward, straight (a reset counts as forward)
+    backward = many.copy()
+    backward[[6, 7]] = (-1, 1.5 / 30)  # 1.5° falls in the straight bin [-1.5°, 1.5°]
+    assert rich.state(backward) == (2 * 2 + 1) * 7 + 3
+    # Signed columns in the state's turn bins: a left and a right turn of one size are two cells, unlike Table 1's.
+    assert rich.action(encode_action(-1, 4.5)) != rich.action(encode_action(-1, -4.5))
+    assert D.action(encode_action(-1, 4.5)) == D.action(encode_action(-1, -4.5))
+    assert rich.action(encode_action(1, 0.0)) == 3 and rich.action(encode_action(-1, 27.0)) == 7 + 6
+    assert all(a in rich.env_actions(rich.action(a)) for a in range(74))
+    assert sum(len(rich.env_actions(t)) for t in range(rich.n_actions)) == 74
+    states = np.array([rich.state(o) for o in (few, many, left, right, backward)])
+    np.testing.assert_array_equal(rich.states(np.stack([few, many, left, right, backward])), states)
+    # The fill's features: one row per cell; after a straight step, the sharpest turns change the motion most.
+    features = rich.cell_features()
+    assert features.shape == (rich.n_states * 14, rich.n_states + 14 + 5)
+    straight = features[rich.state(many) * 14 : (rich.state(many) + 1) * 14, rich.n_states + 14]
+    assert straight[3] == 0 and set(np.flatnonzero(straight == straight.max())) == {0, 6, 7, 13}
+    obs = np.zeros((200, 14))
+    obs[:, 1] = np.tile([30, 90, 300], 67)[:200] / 600
+    fitted = RichDiscretizer.from_data(obs, inlier_quantiles=(0.2, 0.5))
+    assert fitted.n_states == 42 and len({fitted.state(o) for o in obs}) == 3
     with pytest.raises(ValueError, match="increasing"):
-        RichDiscretizer(100, [50, 50])
+        RichDiscretizer([50, 50])
+    with pytest.raises(ValueError, match="observations must be"):
+        RichDiscretizer.from_data(np.zeros(5))

@@ -1,11 +1,13 @@
 """The ``irl-rich`` safety model, beyond the paper: the IRL reward learnt over a richer state.
 
-Table 1's state is the ΔFOV bin alone, which cannot tell a step that kept 40 of 300 tracked points
-from one that kept 40 of 45. The rich model is the same offline TabularQ, learnt from the same
-logged transitions with the same IRL reward ``w · φ`` (the chosen iteration's weights) and the same
-failure model, over :class:`~sb3_slamirl.envs.tabular.RichDiscretizer`'s ΔFOV × tracked-points
-states, both cut at the data's quantiles. The SLAM-safe planner gates with it as with any TabularQ;
-its threshold is chosen the same way, on the training transitions (``--planner irl-rich``).
+Table 1's state is the ΔFOV bin alone, and its columns fold left and right turns together: it sees
+neither the motion change that breaks our tracker's motion model nor a frame that is nearly lost.
+The rich model is the same offline TabularQ, learnt from the same logged transitions with the same
+IRL reward ``w · φ`` (the chosen iteration's weights) and the same failure model, over
+:class:`~sb3_slamirl.envs.tabular.RichDiscretizer`'s tracked points × last motion states and the
+env's 74 signed actions. The SLAM-safe planner gates with it as with any TabularQ, and its
+look-ahead knows each action's next motion state; its threshold is chosen the same way, on the
+training transitions (``--planner irl-rich``).
 """
 
 from __future__ import annotations
@@ -27,8 +29,7 @@ def learn_rich_model(
     gamma: float,
     failure: str,
     seed: int = 0,
-    n_fov_bins: int = 10,
-    n_inlier_bins: int = 3,
+    inlier_quantiles: tuple[float, ...] = (0.1, 0.5),
 ) -> Any:
     """TabularQ learnt offline with reward ``w · φ`` over a :class:`RichDiscretizer` fitted to ``data``.
 
@@ -37,10 +38,9 @@ def learn_rich_model(
     :param gamma: discount factor.
     :param failure: ``"absorbing"`` or ``"terminal"``, the expert's failure model.
     :param seed: seed of the model.
-    :param n_fov_bins: ΔFOV bins of the state.
-    :param n_inlier_bins: tracked-points bins of the state.
+    :param inlier_quantiles: quantiles of the logged tracked points that cut the state's bins.
     """
-    discretizer = RichDiscretizer.from_data(data.observations, data.next_observations, n_fov_bins, n_inlier_bins)
+    discretizer = RichDiscretizer.from_data(data.observations, inlier_quantiles)
     # The env only gives the spaces, which no setting changes: the smallest image keeps it cheap.
     env = make_env("map1", {"width": 64, "height": 48})
     try:
