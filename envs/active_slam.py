@@ -216,6 +216,11 @@ class ActiveSlamEnv(gym.Env):
         """The current map (walls, occupancy grid, named starts and goals)."""
         return self.world.map_spec
 
+    @property
+    def tracking(self) -> TrackingResult:
+        """The tracker's result on the last frame: what the robot's own SLAM reports (keypoints, inliers)."""
+        return self._result
+
     decode_action = staticmethod(decode_action)
     encode_action = staticmethod(encode_action)
 

@@ -331,7 +331,10 @@ def _exhaustive_costs(follower: WaypointFollower, pose: np.ndarray, allowed: np.
 
     def least(starts: np.ndarray, targets: list) -> np.ndarray:
         ends, cost = step(starts, targets[0])
-        ends, cost = ends[..., allowed, :], cost[..., allowed]
+        if allowed.ndim == 1:
+            ends, cost = ends[..., allowed, :], cost[..., allowed]
+        else:  # row a masks the step after action a: the last two axes are (previous action, this one)
+            cost = np.where(allowed, cost, np.inf)
         if len(targets) > 1:
             cost = cost + least(ends, targets[1:])
         return cost.min(axis=-1)
@@ -361,6 +364,8 @@ def test_pruned_look_ahead_equals_the_exhaustive_one(map_name: str) -> None:
             continue
         bumps = [(*pose[:2], *tangent)] if checked % 2 else []
         allowed = rng.random(len(ACTIONS)) < rng.uniform(0.2, 0.9)
+        if checked % 2:  # safety that depends on the last motion: one mask per previous action
+            allowed = rng.random((len(ACTIONS), len(ACTIONS))) < rng.uniform(0.3, 0.9)
         for horizon in (2, 3):
             follower = WaypointFollower(path, ACTIONS, 1.0, spec, bumps=bumps)
             follower.progress = max(0.0, s - 0.5)
@@ -376,3 +381,24 @@ def test_pruned_look_ahead_equals_the_exhaustive_one(map_name: str) -> None:
 def test_a_run_whose_tracker_never_initialises_ends_before_its_first_step() -> None:
     result = navigate("textureless", "regular", seed=0, env_kwargs={"width": 96, "height": 72}, start_jitter=(0, 0))
     assert result.reason == "SLAM never initialised" and result.steps == 0 and not result.success
+
+
+def test_slam_safe_planner_refuses_a_turn_predicted_to_lose_the_features(table_one_model: TabularQ) -> None:
+    from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
+
+    spec = MapSpec("wall_ahead", [Wall((3.0, -4.0), (3.0, 5.0), "posters")], (-1.0, 4.0, -4.0, 5.0))
+    K = np.array([[160.0, 0.0, 160.0], [0.0, 160.0, 119.0], [0.0, 0.0, 1.0]])
+    table_one_model.q_table[:] = 1.0  # the table calls every motion safe
+    planner = SlamSafePlanner(
+        spec, (0.0, 4.0), ACTIONS, 1.0, table_one_model, TableOneDiscretizer(), threshold=-0.2,
+        covisibility=CovisibilityPredictor(spec, K, (320, 240)), min_overlap=20,
+    )  # fmt: skip
+    pose = np.zeros(3)  # facing the wall; the goal is to the left
+    u, v = np.meshgrid(np.linspace(250, 310, 6), np.linspace(20, 100, 5))
+    keypoints = np.column_stack([u.ravel(), v.ravel()])  # features only at the right edge of the view
+    overlap = planner.predicted_overlap(pose, keypoints)
+    decision = planner.act(np.zeros(14, dtype=np.float32), pose, keypoints)
+    assert ACTIONS.turns_deg[decision.preferred] > 20 and overlap[decision.preferred] < 20
+    assert not decision.safe and overlap[decision.action] >= 20
+    # Without the tracker's keypoints nothing is predicted and the path's turn is taken.
+    assert planner.act(np.zeros(14, dtype=np.float32), pose).action == decision.preferred

@@ -20,6 +20,9 @@ from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.path import GlobalPath, inflate
 from sb3_slamirl.slam.evaluation import Sim3
 
+DISALLOWED_PENALTY = 1000.0
+"""Cost of a look-ahead step outside the allowed actions: more than any path or wall cost."""
+
 COLLISION_PENALTY = 100.0  # metres: ranks any wall-bound action after every free one
 _CLEARANCE_PENALTY = 5.0  # metres: ranks an action that grazes a wall after those that keep clear
 _BUMP_RADIUS = 0.3  # metres: a bump blocks similar motions started this close to it
@@ -215,27 +218,27 @@ class WaypointFollower:
         return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends, actions)
 
     def _least_step_cost(
-        self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, allowed: np.ndarray, keep: int = 6
+        self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, extra: np.ndarray, keep: int = 6
     ) -> np.ndarray:
-        """``min`` over the allowed actions of :meth:`_step_cost` from each of ``starts`` (N, 3), exactly.
+        """``min`` over the actions of :meth:`_step_cost` plus ``extra`` ``(N, n_actions)`` from each of
+        ``starts`` (N, 3), exactly.
 
         Wall checks dominate a look-ahead's cost, and penalties are never negative: the ``keep``
-        actions of lowest distance-and-heading cost are checked first, and a start whose best checked
-        total does not exceed the ``keep``-th lowest unchecked cost has its minimum already. Only
-        the other starts get every action checked.
+        actions of lowest distance, heading and ``extra`` cost are checked first, and a start whose
+        best checked total does not exceed the ``keep``-th lowest unchecked cost has its minimum
+        already. Only the other starts get every action checked.
         """
-        candidates = np.flatnonzero(allowed)
-        ends = self._ends(starts, candidates)
-        cheap = self._cheap_cost(ends, point, tangent)
-        if len(candidates) <= keep:
-            return (cheap + self._wall_penalty(starts, ends, candidates)).min(axis=1)
+        ends = self._ends(starts)
+        cheap = self._cheap_cost(ends, point, tangent) + extra
+        if cheap.shape[1] <= keep:
+            return (cheap + self._wall_penalty(starts, ends)).min(axis=1)
         order = np.argpartition(cheap, keep - 1, axis=1)[:, :keep]
         rows = np.arange(len(starts))[:, None]
-        best = (cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], candidates[order])).min(axis=1)
+        best = (cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], order)).min(axis=1)
         unsure = np.flatnonzero(best > cheap[rows, order].max(axis=1))
         if len(unsure):
             # Near walls the cheapest few may all be blocked: check three times as many, exactly the same way.
-            best[unsure] = self._least_step_cost(starts[unsure], point, tangent, allowed, 3 * keep)
+            best[unsure] = self._least_step_cost(starts[unsure], point, tangent, extra[unsure], 3 * keep)
         return best
 
     def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
@@ -270,44 +273,55 @@ class WaypointFollower:
         reaches the goal radius costs its distance to the goal alone.
 
         :param pose: believed ``(x, y, yaw_rad)``.
-        :param allowed: boolean mask of the actions the later steps may take (default: all), e.g.
-            the SLAM-safe ones, so that a detour is planned with the motions the robot will use.
+        :param allowed: the actions the later steps may take (default: all), e.g. the SLAM-safe
+            ones, so that a detour is planned with the motions the robot will use: a boolean mask
+            ``(n_actions,)``, or ``(n_actions, n_actions)`` where row ``a`` masks the step after
+            action ``a`` (safety that depends on the last motion). A later step outside it costs
+            :data:`DISALLOWED_PENALTY`, so a plan that needs one ranks after every plan that does not.
         :param horizon: steps looked ahead, at least 1.
         :return: shape ``(n_actions,)``.
         """
         if horizon < 1:
             raise ValueError(f"horizon must be at least 1, got {horizon}")
         pose = np.asarray(pose, dtype=float)
+        n = len(self.actions)
+        mask = np.ones(n, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
+        if mask.shape not in ((n,), (n, n)):
+            raise ValueError(f"allowed must have shape ({n},) or ({n}, {n}), got {mask.shape}")
+        penalty = np.where(np.broadcast_to(mask, (n, n)), 0.0, DISALLOWED_PENALTY)
         targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
         first, cost1 = self._step_cost(pose, *targets[0])
-        keep = np.ones(len(self.actions), dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
-        cost = cost1 + (self._continuation_cost(first, targets[1:], keep) if horizon > 1 else 0.0)
+        cost = cost1 + (self._continuation_cost(first, np.arange(n), targets[1:], penalty) if horizon > 1 else 0.0)
         goal = self.path.goal
         reached = np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < self.goal_radius
         reached &= cost1 < COLLISION_PENALTY
         cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
         return cost
 
-    def _continuation_cost(self, poses: np.ndarray, targets: list, allowed: np.ndarray, keep: int = 6) -> np.ndarray:
-        """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), taking ``allowed`` actions.
+    def _continuation_cost(
+        self, poses: np.ndarray, previous: np.ndarray, targets: list, penalty: np.ndarray, keep: int = 6
+    ) -> np.ndarray:
+        """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), reached by the
+        actions ``previous`` (N,); ``penalty[a]`` is added to each step after action ``a``.
 
         Exact branch and bound, as every cost is non-negative: each start's ``keep`` cheapest first
         steps are continued first, and another first step only where it alone costs less than the
         best sequence found.
         """
         if len(targets) == 1:
-            return self._least_step_cost(poses, *targets[0], allowed)
-        ends, cost = self._step_cost(poses, *targets[0], np.flatnonzero(allowed))
+            return self._least_step_cost(poses, *targets[0], penalty[previous])
+        ends, cost = self._step_cost(poses, *targets[0])
+        cost = cost + penalty[previous]
         order = np.argsort(cost, axis=1, kind="stable")
         rows = np.arange(len(poses))[:, None]
         first = order[:, :keep]
-        later = self._continuation_cost(ends[rows, first].reshape(-1, 3), targets[1:], allowed, keep)
+        later = self._continuation_cost(ends[rows, first].reshape(-1, 3), first.reshape(-1), targets[1:], penalty, keep)
         best = (cost[rows, first] + later.reshape(first.shape)).min(axis=1)
         rest = order[:, keep:]
         r, c = np.nonzero(cost[rows, rest] < best[:, None])
         if len(r):
             chosen = rest[r, c]
-            tail = cost[r, chosen] + self._continuation_cost(ends[r, chosen], targets[1:], allowed, keep)
+            tail = cost[r, chosen] + self._continuation_cost(ends[r, chosen], chosen, targets[1:], penalty, keep)
             np.minimum.at(best, r, tail)
         return best
 

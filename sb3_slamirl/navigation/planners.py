@@ -20,10 +20,15 @@ import numpy as np
 
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
-from sb3_slamirl.navigation.follower import COLLISION_PENALTY, ActionTable, WaypointFollower
+from sb3_slamirl.features import FOV_CAP
+from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
+from sb3_slamirl.navigation.follower import COLLISION_PENALTY, ActionTable, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 
 _BUMPED = OBSERVATION_NAMES.index("bumped")
+_DELTA_FOV = OBSERVATION_NAMES.index("delta_fov")
+# What an action sets in the next observation, known before it is taken (the last-motion fields).
+_MOTION = [OBSERVATION_NAMES.index(name) for name in ("odom_direction", "odom_turn", "odom_distance", "bumped")]
 _REVISIT_M = 0.35  # a decision this close to an earlier one, ...
 _REVISIT_YAW = math.radians(20.0)  # ... and this close in heading, is made from the same place
 _SIMILAR_TURN_DEG = 4.5  # moves in the same direction whose turns differ this little count as the same move
@@ -34,7 +39,7 @@ class QModel(Protocol):
     """What the SLAM-safe planner needs of a learned model (e.g. ``TabularQ``)."""
 
     def q_values(self, observation: np.ndarray) -> np.ndarray:
-        """The Q row of the observation's state, one value per tabular action."""
+        """The Q row of a state (or the rows of a batch of states), one value per tabular action."""
         ...
 
 
@@ -191,6 +196,11 @@ class SlamSafePlanner(RegularPlanner):
     :param waypoint_spacing: distance between waypoints on the path, metres.
     :param heading_weight: see :class:`WaypointFollower`.
     :param detour_horizon: steps a detour looks ahead, every one of them a safe action.
+    :param covisibility: predicts each action's ΔFOV from the tracker's inliers, the floor plan and
+        the pose estimate (:class:`~sb3_slamirl.navigation.covisibility.CovisibilityPredictor`);
+        None predicts nothing, and the next state keeps this one's ΔFOV.
+    :param min_overlap: an action predicted to keep fewer features than this is unsafe: the
+        tracker, OK from 30 pose inliers, cannot keep them with fewer.
     """
 
     def __init__(
@@ -207,10 +217,14 @@ class SlamSafePlanner(RegularPlanner):
         waypoint_spacing: float = 0.5,
         heading_weight: float = 0.5,
         detour_horizon: int = 3,
+        covisibility: CovisibilityPredictor | None = None,
+        min_overlap: int = 30,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
         if not np.isfinite(threshold):
             raise ValueError(f"threshold must be finite, got {threshold}")
+        self.covisibility = covisibility
+        self.min_overlap = int(min_overlap)
         self.model = model
         self.threshold = float(threshold)
         self.replan_distance = replan_distance
@@ -218,6 +232,10 @@ class SlamSafePlanner(RegularPlanner):
         self.name = name
         self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
+        # The last-motion fields each action leaves in the observation: direction, Δθ / 30°, a full step, no bump.
+        self._motion = np.column_stack(
+            [actions.directions, actions.turns_deg / 30.0, np.ones(len(actions)), np.zeros(len(actions))]
+        )
         self._detoured = False
 
     def action_q(self, observation: np.ndarray) -> np.ndarray:
@@ -229,11 +247,51 @@ class SlamSafePlanner(RegularPlanner):
         row = self.model.q_values(self.discretizer.state(observation))
         return np.asarray(row, dtype=float).ravel()[self._columns]
 
-    def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
+    def predicted_overlap(self, pose: np.ndarray, keypoints: np.ndarray | None) -> np.ndarray | None:
+        """ΔFOV each action is predicted to keep, from the believed ``pose`` and the tracker's inlier
+        ``keypoints`` ``(N, 2)``; None without a predictor or keypoints."""
+        if self.covisibility is None or keypoints is None:
+            return None
+        ends = predict_poses(np.asarray(pose, dtype=float), self.actions, self.step_length)
+        return self.covisibility.predict(pose, keypoints, ends)
+
+    def next_safe(self, observation: np.ndarray, overlap: np.ndarray | None = None) -> np.ndarray:
+        """Which actions are safe after each action: ``(n_actions, n_actions)``, row ``a`` for the step after ``a``.
+
+        The state after an action is predicted from what the robot knows: the action sets the
+        last-motion fields of the observation (direction, turn, a full step, no bump), and its ΔFOV
+        is ``overlap`` where predicted; the rest (tracked points, ...) is taken to persist. Without a
+        prediction a state of Table 1 (ΔFOV alone) is the same after every action, so every row is
+        this step's safe set; a state that holds the last motion
+        (:class:`~sb3_slamirl.envs.tabular.RichDiscretizer`) tells which motions may follow which.
+
+        :param observation: the env's current observation.
+        :param overlap: each action's predicted ΔFOV (:meth:`predicted_overlap`), or None.
+        """
+        vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+        predicted = np.repeat(vector.reshape(1, -1), len(self.actions), axis=0)
+        predicted[:, _MOTION] = self._motion
+        if overlap is not None:
+            predicted[:, _DELTA_FOV] = np.minimum(overlap, FOV_CAP) / FOV_CAP
+        vectorised = getattr(self.discretizer, "states", None)
+        if vectorised is not None:
+            states = np.asarray(vectorised(predicted), dtype=np.int64)
+        else:
+            states = np.array([self.discretizer.state(row) for row in predicted], dtype=np.int64)
+        unique, inverse = np.unique(states, return_inverse=True)
+        rows = np.asarray(self.model.q_values(unique), dtype=float).reshape(len(unique), -1)
+        return rows[inverse.reshape(-1)][:, self._columns] >= self.threshold
+
+    def act(self, observation: np.ndarray, pose: np.ndarray, keypoints: np.ndarray | None = None) -> Decision:
         """The path-following action if it is safe, else the best-aligned safe action.
+
+        An action is safe when its Q clears the threshold and, with a covisibility predictor and
+        the tracker's inliers, it is predicted to keep at least ``min_overlap`` of them in view.
 
         :param observation: the env's current observation (its Table 1 state indexes Q).
         :param pose: believed ``(x, y, yaw_rad)``.
+        :param keypoints: pixel positions ``(N, 2)`` of the tracker's pose inliers on the last frame
+            (``env.unwrapped.tracking``); None predicts no overlap.
         """
         self.observe(observation, pose)
         replanned = False
@@ -252,15 +310,25 @@ class SlamSafePlanner(RegularPlanner):
         ranked = self.follower.ranked(pose)
         q = self.action_q(observation)
         preferred = int(ranked[0])
+        overlap = self.predicted_overlap(pose, keypoints)
         is_safe = q >= self.threshold
+        if overlap is not None:
+            is_safe &= overlap >= self.min_overlap
         preferred_safe = bool(is_safe[preferred])
-        if not is_safe.any():
+        if not is_safe.any() and overlap is not None and (q >= self.threshold).any():
+            # Every motion the table allows loses most features: keep as many as the best of them can.
+            allowed_q = np.flatnonzero(q >= self.threshold)
+            action = int(allowed_q[np.argmax(overlap[allowed_q])])
+            reason = f"unsafe: no action keeps {self.min_overlap} features; kept the most ({overlap[action]})"
+        elif not is_safe.any():
             action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
             reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
         else:
-            # Plan as if every later step must be safe too: a path-following action whose plan needs a
-            # motion the robot will refuse (a sharp turn ahead) leads to that refusal, and to oscillation.
-            costs = self.follower.costs(pose, is_safe, self.detour_horizon) + self._repeat_penalty(pose)
+            # Plan as if every later step must be safe too, from the state its motion leads to: a
+            # path-following action whose plan needs a motion the robot will refuse (a sharp turn
+            # ahead) leads to that refusal, and to oscillation.
+            allowed = self.next_safe(observation, overlap)
+            costs = self.follower.costs(pose, allowed, self.detour_horizon) + self._repeat_penalty(pose)
             detours = np.argsort(costs, kind="stable")
             action = int(detours[is_safe[detours]][0])
             d, turn = self.actions.directions[action], self.actions.turns_deg[action]

@@ -33,6 +33,7 @@ from sb3_slamirl.envs import load_map_spec, make_env
 from sb3_slamirl.episodes import cached_model
 from sb3_slamirl.errors import TrackerInitError
 from sb3_slamirl.io import write_json
+from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
 
@@ -197,7 +198,15 @@ def navigate(
             # The model's own states: its ΔFOV bins may be fitted to its data, or its state richer than Table 1.
             discretizer = getattr(model, "discretizer", None) or unwrapped.tabular_discretizer
             choice = threshold if threshold is not None else load_threshold(model, discretizer, data_dir).threshold
-            nav = SlamSafePlanner(spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner)
+            covisibility = CovisibilityPredictor(
+                spec,
+                unwrapped.camera_matrix,
+                (unwrapped.world.width, unwrapped.world.height),
+                unwrapped.world.camera_height,
+            )
+            nav = SlamSafePlanner(
+                spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner, covisibility=covisibility
+            )
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
         path = nav.plan(start_pose)
         if max_steps is None:
@@ -224,7 +233,11 @@ def navigate(
         n_replans_logged, decision_time = 0, 0.0
         while obs is not None and steps < max_steps:
             tic = time.perf_counter()
-            decision = nav.act(obs, belief)
+            if isinstance(nav, SlamSafePlanner):
+                tracking = unwrapped.tracking  # the robot's own tracker: where its pose inliers are
+                decision = nav.act(obs, belief, tracking.keypoints[tracking.inliers])
+            else:
+                decision = nav.act(obs, belief)
             decision_time += time.perf_counter() - tic
             if recorder is not None:
                 if nav.n_replans > n_replans_logged:
