@@ -10,6 +10,7 @@ Camera poses ``T_wc`` are camera-to-world with OpenCV camera axes (x right, y do
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import math
 import os
@@ -112,23 +113,40 @@ def _quad_mesh(
 ) -> tuple[list, list, list, list]:
     """Vertices, indices, UVs and normals of a rectangle ``origin + a u_axis + b v_axis`` split at texture seams.
 
-    The face is seen from the side ``u_axis × v_axis`` points to, with u to the viewer's right.
+    The face is seen from the side ``u_axis × v_axis`` points to, with u to the viewer's right. Quads
+    that meet inside one texture repeat share their corner vertices: pybullet never frees a visual
+    shape's vertices (see :class:`CameraWorld`), so a map costs memory in proportion to them.
     """
-    normal = np.cross(u_axis, v_axis)
+    normal = np.cross(u_axis, v_axis).tolist()
     vertices, indices, uvs, normals = [], [], [], []
+    corners: dict[tuple[float, float, float, float], int] = {}
+
+    def corner(a: float, b: float, u: float, v: float) -> int:
+        if (a, b, u, v) not in corners:
+            corners[a, b, u, v] = len(vertices)
+            vertices.append((origin + a * u_axis + b * v_axis).tolist())
+            uvs.append([u, v])
+            normals.append(normal)
+        return corners[a, b, u, v]
+
     for a0, a1, u0, u1 in _seam_splits(u_start, u_len, size_m[0]):
         for b0, b1, v0, v1 in _seam_splits(v_start, v_len, size_m[1]):
-            base = len(vertices)
-            for a, b, u, v in ((a0, b0, u0, v0), (a1, b0, u1, v0), (a1, b1, u1, v1), (a0, b1, u0, v1)):
-                vertices.append((origin + a * u_axis + b * v_axis).tolist())
-                uvs.append([u, v])
-                normals.append(normal.tolist())
-            indices += [base, base + 1, base + 2, base, base + 2, base + 3]
+            quad = [
+                corner(a, b, u, v)
+                for a, b, u, v in ((a0, b0, u0, v0), (a1, b0, u1, v0), (a1, b1, u1, v1), (a0, b1, u0, v1))
+            ]
+            indices += [quad[0], quad[1], quad[2], quad[0], quad[2], quad[3]]
     return vertices, indices, uvs, normals
 
 
 class CameraWorld:
     """The pybullet scene of one map and a camera that renders it from robot poses.
+
+    Memory: pybullet frees a body's render data on ``removeBody`` but never the vertices of a visual
+    shape (nor on ``resetSimulation`` or ``disconnect``: measured for issue 16), so the world keeps
+    every shape it creates, keyed by its mesh, and a map it has built before costs nothing more.
+    A new map, such as ``random`` draws at each reset, costs about 400 bytes per new vertex
+    (:attr:`vertices_created`; ``scripts/bench_memory.py`` measures it).
 
     :param map_spec: a :class:`MapSpec`, or a map name understood by :func:`sb3_slamirl.envs.make_map`.
     :param width: image width, pixels.
@@ -176,6 +194,9 @@ class CameraWorld:
         self._client = pybullet.connect(pybullet.DIRECT)
         self._texture_ids: dict[str, int] = {}
         self._bodies: list[int] = []
+        self._shapes: dict[bytes, int] = {}
+        self.vertices_created = 0
+        """Vertices of the visual shapes this client has created: memory pybullet holds until the process ends."""
         self.map_spec: MapSpec = self._resolve(map_spec, seed)
         self._build()
 
@@ -188,7 +209,7 @@ class CameraWorld:
         return make_map(map_spec, seed=seed)
 
     def set_map(self, map_spec: MapSpec | str, seed: int = 0) -> None:
-        """Replace the scene by another map, keeping the client and its loaded textures.
+        """Replace the scene by another map, keeping the client, its loaded textures and its shapes.
 
         :param map_spec: a :class:`MapSpec` or a map name.
         :param seed: seed of the ``random`` map when ``map_spec`` is a name.
@@ -206,17 +227,25 @@ class CameraWorld:
             self._texture_ids[name] = pybullet.loadTexture(texture_path(name), physicsClientId=self._client)
         return self._texture_ids[name]
 
+    def _shape(self, mesh: tuple[list, list, list, list], rgba: list[float]) -> int:
+        # The same mesh and colour, as a map built again has, reuse their shape: pybullet never frees one.
+        key = hashlib.sha1(repr((mesh, rgba)).encode()).digest()
+        if key not in self._shapes:
+            vertices, indices, uvs, normals = mesh
+            self._shapes[key] = pybullet.createVisualShape(
+                pybullet.GEOM_MESH,
+                vertices=vertices,
+                indices=indices,
+                uvs=uvs,
+                normals=normals,
+                rgbaColor=rgba,
+                physicsClientId=self._client,
+            )
+            self.vertices_created += len(vertices)
+        return self._shapes[key]
+
     def _add_mesh(self, mesh: tuple[list, list, list, list], texture: str | None) -> None:
-        vertices, indices, uvs, normals = mesh
-        shape = pybullet.createVisualShape(
-            pybullet.GEOM_MESH,
-            vertices=vertices,
-            indices=indices,
-            uvs=uvs,
-            normals=normals,
-            rgbaColor=[1, 1, 1, 1] if texture else list(_PLAIN_RGBA),
-            physicsClientId=self._client,
-        )
+        shape = self._shape(mesh, [1.0, 1.0, 1.0, 1.0] if texture else list(_PLAIN_RGBA))
         body = pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=self._client)
         if texture:
             pybullet.changeVisualShape(body, -1, textureUniqueId=self._texture(texture), physicsClientId=self._client)
