@@ -10,7 +10,9 @@ own module, so the stages import one way (``docs/architecture.md``):
   the one env constructor);
 - :func:`default_model_path`, :func:`load_model`: the expert's or the IRL agent's ``TabularQ``;
 - :func:`threshold_from_transitions`, :func:`load_threshold`: the SLAM-safety threshold on its Q;
-- :func:`expert_failure_model`: the failure model the expert was learnt with.
+- :func:`expert_failure_model`: the failure model the expert was learnt with;
+- :func:`env_record`, :func:`check_settings`, :func:`check_model_settings`: the env settings every
+  artefact records, and the refusal of artefacts made with other ones.
 
 A missing artefact raises ``FileNotFoundError`` naming the command that writes it.
 """
@@ -23,7 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.envs import ActiveSlamEnv, make_env
+from sb3_slamirl.envs import ENV_SETTINGS, ActiveSlamEnv, make_env
+from sb3_slamirl.envs.tabular import N_STATE_BINS
+from sb3_slamirl.errors import settings_mismatch
+from sb3_slamirl.features import FOV_CAP
 from sb3_slamirl.io import read_json
 from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
 
@@ -42,6 +47,72 @@ reward learnt over a richer state (:mod:`sb3_slamirl.irl.rich`)."""
 
 RICH_MODEL = "rich_model.zip"
 """The ``irl-rich`` model's file in ``slamirl irl``'s folder."""
+
+MODEL_SETTINGS: tuple[str, ...] = ("width", "height", "frames_per_step", "actuation_noise", "fov_bins")
+"""The recorded env settings a learnt model depends on: they decide what a step's ΔFOV is, and which
+Table 1 state it falls in. The step cap and the start jitter only decide which episodes are played."""
+
+_SETTINGS_FILES = ("mu_expert.json", "offline_report.json", "summary.json")
+"""Where the stages record a model's env settings (``"env"``): beside ``slamirl expert``'s model, and in
+``slamirl irl``'s folder, above its ``iteration_*/model.zip``."""
+
+
+def env_record(env_config: dict[str, Any]) -> dict[str, Any]:
+    """The env settings an artefact records: :data:`ENV_SETTINGS` as given, and Table 1's ΔFOV bins.
+
+    :param env_config: a collection's ``config.json``, with any overrides of the stage.
+    """
+    return {**{key: env_config[key] for key in ENV_SETTINGS if key in env_config}, "fov_bins": [N_STATE_BINS, FOV_CAP]}
+
+
+def check_settings(
+    left: str, a: dict[str, Any], right: str, b: dict[str, Any], keys: tuple[str, ...] | None = None
+) -> None:
+    """Refuse two artefacts whose recorded env settings differ, naming both sides.
+
+    A setting only one side records (artefacts written before it was recorded) is not compared.
+
+    :param left: what ``a`` describes, e.g. ``"the expert's mu_E (logs/expert)"``.
+    :param a: its recorded settings.
+    :param right: what ``b`` describes.
+    :param b: its recorded settings.
+    :param keys: the settings compared (None: all).
+    :raises SettingsMismatchError: naming each differing setting with both values.
+    """
+    shared = [key for key in a if key in b and (keys is None or key in keys)]
+    if any(a[key] != b[key] for key in shared):
+        raise settings_mismatch(left, {k: a[k] for k in shared}, right, {k: b[k] for k in shared})
+
+
+def model_settings(model_path: str | os.PathLike) -> tuple[Path, dict[str, Any]] | None:
+    """The env settings recorded with a model: the ``"env"`` of the first of :data:`_SETTINGS_FILES` in
+    its folder or the one above that records one; None for a model without them (e.g. one of your own).
+
+    :param model_path: the model's ``.zip``.
+    """
+    model_path = Path(model_path)
+    for folder in (model_path.parent, model_path.parent.parent):
+        for name in _SETTINGS_FILES:
+            path = folder / name
+            if path.is_file():
+                recorded = read_json(path, "recorded settings")
+                if isinstance(recorded, dict) and isinstance(recorded.get("env"), dict):
+                    return path, recorded["env"]
+    return None
+
+
+def check_model_settings(model_path: str | os.PathLike, data_dir: str | os.PathLike) -> None:
+    """Refuse a model learnt with other env settings (:data:`MODEL_SETTINGS`) than the collection ``data_dir``'s.
+
+    :param model_path: the model's ``.zip``.
+    :param data_dir: ``slamirl collect``'s folder, or its dataset.
+    :raises SettingsMismatchError: naming both sides.
+    """
+    found = model_settings(model_path)
+    if found is not None:
+        path, recorded = found
+        data = env_record(collection_config(data_dir))
+        check_settings(f"the model {model_path} ({path})", recorded, f"the collection {data_dir}", data, MODEL_SETTINGS)
 
 
 def resolve_dataset(path: str | os.PathLike) -> Path:

@@ -30,9 +30,10 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
-from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EXPERT, collection_config, resolve_dataset
-from sb3_slamirl.envs import ENV_SETTINGS, make_env
+from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EXPERT, collection_config, env_record, resolve_dataset
+from sb3_slamirl.envs import make_env
 from sb3_slamirl.episodes import EpisodePool, spread
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FAILURE_MODELS, expert_reward_from_features
 from sb3_slamirl.io import write_json, write_together
@@ -163,16 +164,20 @@ def measure(
     :return: a :class:`sb3_slamirl.irl.FeatureExpectations` over all episodes, plus the maps and seeds.
     """
     episodes = spread(maps, n_episodes, seed)
+    # A bar over the episodes, each one's outcome printed above it: one episode can take a minute.
+    bar = tqdm(total=n_episodes, desc=f"mu of {type(model).__name__}", unit="episode")
 
     def progress(i: int, part: Any) -> None:
         end = "SLAM failure" if part.terminated[0] else "time limit"
         map_name, episode_seed = episodes[i]
-        print(
-            f"  {type(model).__name__} seed {episode_seed} on {map_name}: {part.lengths[0]} steps ({end})", flush=True
-        )
+        tqdm.write(f"  {type(model).__name__} seed {episode_seed} on {map_name}: {part.lengths[0]} steps ({end})")
+        bar.update()
 
-    with EpisodePool(workers, env_factory=make_env) as pool:
-        parts = pool_expectations(pool, model, config, episodes, gamma, on_result=progress)
+    try:
+        with EpisodePool(workers, env_factory=make_env) as pool:
+            parts = pool_expectations(pool, model, config, episodes, gamma, on_result=progress)
+    finally:
+        bar.close()
     return FeatureExpectations.concatenate(parts), [m for m, _ in episodes], [s for _, s in episodes]
 
 
@@ -195,7 +200,7 @@ def train_expert(config: ExpertConfig) -> Path:
     print(f"{len(data)} transitions in {data.n_episodes} episodes from {dataset_dir}")
 
     # The env settings travel with every artefact, so that later stages can refuse a mismatch.
-    settings = {key: env_config[key] for key in ENV_SETTINGS if key in env_config}
+    settings = env_record(env_config)
     # Written together at the end, once complete: a failing run leaves an earlier expert as it was.
     writers: dict[str, Callable[[Path], None]] = {}
     env = make_env(maps[0], env_config)

@@ -64,6 +64,7 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
     shutil.copytree(expert, other_expert)
     mu = json.loads((other_expert / "mu_expert.json").read_text())
     (other_expert / "mu_expert.json").write_text(json.dumps({**mu, "env": {**mu["env"], "width": 320, "height": 240}}))
+    other_model = other_expert / "expert.zip"  # recorded with that mu_E's settings
     return [
         ("collect: zero width", ["collect", "--out", "OUT", "--width", "0"]),
         ("collect: unknown map", ["collect", "--out", "OUT", "--maps", "map9"]),
@@ -88,6 +89,10 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
         ("evaluate: missing data", ["evaluate", "--data", no_data, "--out", "OUT"]),
         ("evaluate: missing model", ["evaluate", "--data", str(data), "--out", "OUT", "--expert", no_data]),
         ("evaluate: unknown map", ["evaluate", "--data", str(data), "--out", "OUT", "--maps", "atlantis"]),
+        (
+            "evaluate: other resolution",
+            ["evaluate", "--data", str(data), "--out", "OUT", "--agents", "expert", "--expert", str(other_model)],
+        ),
         ("navigate: infinite radius", ["navigate", "--goal-radius", "inf", "--json", "OUT/r.json"]),
         ("navigate: negative radius", ["navigate", "--goal-radius", "-1", "--json", "OUT/r.json"]),
         ("navigate: zero steps", ["navigate", "--max-steps", "0", "--json", "OUT/r.json"]),
@@ -96,6 +101,10 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
         (
             "navigate: truncated model",
             ["navigate", "--planner", "rl", "--model", str(truncated_model), "--json", "OUT/r.json"],
+        ),
+        (
+            "navigate: other resolution",
+            ["navigate", "--planner", "rl", "--model", str(other_model), "--data", str(data), "--json", "OUT/r.json"],
         ),
         ("certify: zero runs", ["certify", "--out", "OUT", "--runs", "0"]),
         ("certify: unknown map", ["certify", "--out", "OUT", "--maps", "map9"]),
@@ -134,7 +143,7 @@ def test_bad_inputs_exit_2_with_one_line_and_leave_the_folder_as_it_was(collecti
         assert status == 2, f"{what}: exit status {status}; stderr {captured.err!r}"
         assert len(lines) == 1 and lines[0].startswith(f"slamirl {argv[0]}: error: "), f"{what}: {captured.err!r}"
         assert tree_digest(out) == before, what
-        if what == "irl: other resolution":
+        if what.endswith(": other resolution"):
             assert "width 320 vs 160" in lines[0], lines[0]
 
 

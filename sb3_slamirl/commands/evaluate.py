@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from sb3_slamirl.artifacts import check_model_settings, default_model_path
 from sb3_slamirl.commands import config_from_args, refuse
 from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_collection
 from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
@@ -48,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
     """
     try:
         require_collection(args.data)  # the env's settings come from it: never fall back to defaults
+        for agent in args.agents:
+            if agent != "random":  # a model learnt in another env than the one it would be evaluated in
+                planner = "rl" if agent == "expert" else "irl"
+                check_model_settings(getattr(args, agent) or default_model_path(planner), args.data)
         evaluate(config_from_args(EvaluateConfig, args))
     except (ValueError, FileNotFoundError) as err:
         return refuse("evaluate", err)

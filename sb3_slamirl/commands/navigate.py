@@ -10,7 +10,14 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, load_model, load_threshold
+from sb3_slamirl.artifacts import (
+    DEFAULT_DATA,
+    LEARNT_PLANNERS,
+    check_model_settings,
+    default_model_path,
+    load_model,
+    load_threshold,
+)
 from sb3_slamirl.commands import refuse
 from sb3_slamirl.commands.checks import (
     count,
@@ -91,6 +98,8 @@ def run(args: argparse.Namespace) -> int:
     try:
         model, threshold = args.model, args.threshold
         if args.planner in LEARNT_PLANNERS:
+            # A model learnt in another env than --data's: its Q and the threshold chosen there disagree.
+            check_model_settings(model or default_model_path(args.planner), args.data or DEFAULT_DATA)
             # Once for all runs: loading the model and choosing the threshold cost more than a decision.
             model = load_model(args.planner, model)
             if threshold is None:

@@ -26,18 +26,20 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from sb3_slamirl.artifacts import (
     DEFAULT_DATA,
     DEFAULT_EXPERT,
     DEFAULT_IRL,
+    check_settings,
     collection_config,
+    env_record,
     expert_failure_model,
     resolve_dataset,
 )
-from sb3_slamirl.envs import ENV_SETTINGS, make_env
+from sb3_slamirl.envs import make_env
 from sb3_slamirl.episodes import EpisodePool, spread
-from sb3_slamirl.errors import settings_mismatch
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, FEATURE_NAMES
 from sb3_slamirl.io import atomic_path, read_json, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, absorbing_tail, pool_expectations
@@ -115,9 +117,16 @@ class MultiMapEstimator:
         self.pool, self.config, self.maps, self.gamma = pool, config, maps, gamma
 
     def __call__(self, model: Any, n_episodes: int, seed: int) -> Any:
-        """Estimate μ of ``model``: episode ``e`` is reset with ``seed + e``, as :func:`feature_expectations` does."""
+        """Estimate μ of ``model``: episode ``e`` is reset with ``seed + e``, as :func:`feature_expectations` does.
+
+        A transient bar counts the episodes: an estimate takes minutes with the tracker in the loop.
+        """
         episodes = spread(self.maps, n_episodes, seed)
-        return FeatureExpectations.concatenate(pool_expectations(self.pool, model, self.config, episodes, self.gamma))
+        with tqdm(total=n_episodes, desc="  mu episodes", unit="episode", leave=False) as bar:
+            parts = pool_expectations(
+                self.pool, model, self.config, episodes, self.gamma, on_result=lambda i, part: bar.update()
+            )
+        return FeatureExpectations.concatenate(parts)
 
 
 def table2(weights: Any) -> list[dict[str, Any]]:
@@ -172,13 +181,13 @@ def run_irl(config: IRLRunConfig) -> Any:
     dataset_dir = resolve_dataset(config.data)
     data = load_transitions(dataset_dir)
     env_config = collection_config(dataset_dir)
-    data_settings = {key: env_config[key] for key in ENV_SETTINGS if key in env_config}
-    if "env" in expert and expert["env"] != data_settings:  # mu_E from another env than the learners'
-        raise settings_mismatch(
-            f"the expert's mu_E ({config.expert})", expert["env"], f"the dataset ({config.data})", data_settings
-        )
     if config.max_steps is not None:
         env_config = {**env_config, "max_steps": config.max_steps}
+    # mu_E and every mu of the loop must come from one env: the settings travel with the artefacts
+    settings = env_record(env_config)
+    check_settings(
+        f"the expert's mu_E ({config.expert})", expert.get("env", {}), f"the dataset ({config.data})", settings
+    )
     maps = list(config.maps or dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
     console.print(
         f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}, {failure} failure); {len(data)} transitions; "
@@ -213,20 +222,27 @@ def run_irl(config: IRLRunConfig) -> Any:
             absorbing_features=absorbing,
         )
 
+        # A bar over the iterations (the random policy's, then at most max_iterations), each one's
+        # outcome printed above it; the loop may stop before the last.
+        bar = tqdm(total=config.max_iterations + 1, desc="irl", unit="iteration")
+
         def show(record: Any) -> None:
             weights = "random policy" if record.weights is None else f"w = {np.round(record.weights, 3).tolist()}"
             margin = "" if record.margin is None else f", margin {record.margin:.4f} ({record.solver})"
             evaluation = record.evaluation
-            console.print(
-                f"[bold]iteration {record.iteration}[/bold]: {weights}{margin}; "
+            tqdm.write(
+                f"iteration {record.iteration}: {weights}{margin}; "
                 f"mean steps {evaluation['mean_length']:.1f}, |mu - mu_E| {evaluation['mu_distance']:.3f} "
                 f"[{time.perf_counter() - start:.0f} s]"
             )
+            bar.update()
 
         estimator = MultiMapEstimator(pool, env_config, maps, gamma)
         irl = MaxMarginIRL(learner, env, mu_expert, loop_config, run_dir=out, on_iteration=show, estimator=estimator)
-        with console.status("IRL running (learning, then measuring mu with the tracker in the loop)"):
+        try:
             result = irl.run(resume=config.resume)
+        finally:
+            bar.close()
     finally:
         pool.close()
         env.close()
@@ -266,6 +282,7 @@ def run_irl(config: IRLRunConfig) -> Any:
             "method": config.method,
             "learner": config.learner,
             "failure": failure,
+            "env": settings,
             "mu_expert": mu_expert,
         },
     )
