@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_slamirl.artifacts import LEARNT_PLANNERS, RICH_MODEL, load_model, load_threshold
+from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
 from sb3_slamirl.envs import PAPER_MAPS, make_map
 from sb3_slamirl.episodes import EpisodePool, portable
@@ -43,6 +44,16 @@ from sb3_slamirl.navigation.run import (
 )
 
 NAV_MAPS = PAPER_MAPS
+
+
+def _loads(load: Callable[[], Any]) -> bool:
+    """Whether an artefact a stage would reuse loads: a truncated model or dataset is made again, not
+    reused until a later stage fails on it."""
+    try:
+        load()
+    except (ValueError, OSError):  # ArtifactError is a ValueError, MissingArtifactError an OSError
+        return False
+    return True
 
 
 @dataclass(frozen=True)
@@ -219,7 +230,11 @@ class Reproduction:
     def collect(self) -> None:
         p = self.profile
         summary = self.data_dir / "summary.json"
-        done = readable(summary) and read_json(summary).get("transitions", 0) >= p.n_transitions
+        done = (
+            readable(summary)
+            and read_json(summary).get("transitions", 0) >= p.n_transitions
+            and _loads(lambda: load_transitions(self.data_dir))
+        )
         config = CollectConfig(
             maps=tuple(p.collect_maps),
             seed=self.seed,
@@ -231,7 +246,8 @@ class Reproduction:
         self._stage("collect", done, config, lambda: collect(self.data_dir, p.n_transitions, config, self.workers))
 
     def expert(self) -> None:
-        done = readable(self.expert_dir / "expert.zip", self.expert_dir / "mu_expert.json")
+        model = self.expert_dir / "expert.zip"
+        done = readable(model, self.expert_dir / "mu_expert.json") and _loads(lambda: load_model("rl", model))
         config = ExpertConfig(
             data=self.data_dir,
             out=self.expert_dir,
@@ -244,7 +260,7 @@ class Reproduction:
     def irl(self) -> None:
         p = self.profile
         summary = self.irl_dir / "summary.json"
-        done = readable(summary, self.irl_dir / "table2.json") and Path(read_json(summary)["best_model"]).is_file()
+        done = readable(summary, self.irl_dir / "table2.json") and _loads(lambda: load_model("irl", self._irl_model()))
         config = IRLRunConfig(
             expert=self.expert_dir,
             data=self.data_dir,
@@ -262,7 +278,8 @@ class Reproduction:
                 raise RuntimeError(f"slamirl irl learnt no policy in {self.irl_dir}")
             write_rich_model(self.irl_dir, self.expert_dir, self.data_dir)
 
-        self._stage("irl", done and readable(self.irl_dir / RICH_MODEL), config, run)
+        rich = self.irl_dir / RICH_MODEL
+        self._stage("irl", done and _loads(lambda: load_model("irl-rich", rich)), config, run)
 
     def evaluate(self) -> None:
         done = readable(

@@ -1,5 +1,6 @@
 """The whole pipeline at a toy scale: every stage runs for real, in this process, and the report is written."""
 
+from sb3_slamirl.artifacts import load_model
 from sb3_slamirl.io import read_json
 from sb3_slamirl.navigation.certify import certify
 from sb3_slamirl.report import write_report
@@ -59,3 +60,9 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     assert set(first) == {"collect", "expert", "irl", "evaluate", "navigate"} and min(first.values()) > 0
     assert again.compute_seconds == first
     assert f"collect {first['collect']:.0f}" in (tmp_path / "report.md").read_text()
+    # What reproduce reuses, it loads: a truncated model is learnt again rather than crashing a later stage.
+    model = tmp_path / "expert" / "expert.zip"
+    model.write_bytes(model.read_bytes()[:200])
+    third = Reproduction(tmp_path, TINY, workers=1, label="tiny", certify_dir=None)
+    third.expert()
+    assert third.reused == [] and load_model("rl", model).q_table is not None
