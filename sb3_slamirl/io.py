@@ -36,6 +36,22 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
             tmp_path.unlink()
 
 
+def remove_atomic_temporaries(folder: str | os.PathLike) -> list[Path]:
+    """Delete the temporaries that :func:`atomic_path` writes killed mid-way left in ``folder`` and below.
+
+    Only for a folder that one run writes at a time (a resumed run's own): a live write's temporary
+    looks the same.
+
+    :param folder: the folder; nothing happens when it does not exist.
+    :return: the paths removed.
+    """
+    # atomic_path's names: "." + the file's name + mkstemp's random part + ".tmp" + the file's suffixes
+    stale = [path for path in Path(folder).rglob(".*.tmp*") if path.is_file()]
+    for path in stale:
+        path.unlink(missing_ok=True)
+    return stale
+
+
 def write_together(
     folder: str | os.PathLike, writers: Mapping[str, Callable[[Path], None]], remove: Sequence[str] = ()
 ) -> None:

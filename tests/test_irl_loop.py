@@ -6,6 +6,7 @@ import torch
 from gridworlds import grid_setting
 
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
+from sb3_slamirl.io import atomic_path
 from sb3_slamirl.irl import (
     IRLConfig,
     MaxMarginIRL,
@@ -73,12 +74,18 @@ def test_resume_after_an_interruption_gives_the_same_history(setting, tmp_path):
     irl = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path / "b", on_iteration=interrupt)
     with pytest.raises(KeyboardInterrupt):
         irl.run()
+    # writes killed half-way (kill -9: their clean-up never runs) leave temporaries, which resuming removes
+    killed = [atomic_path(tmp_path / "b" / name) for name in ("checkpoint.json", "iteration_002/model.zip")]
+    temporaries = [write.__enter__() for write in killed]
+    for tmp in temporaries:
+        tmp.write_text("half")
     with pytest.raises(FileExistsError, match="resume"):
         MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path / "b").run()
     resumed = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path / "b").run(resume=True)
     assert resumed.history == uninterrupted.history
     assert resumed.stop_reason == uninterrupted.stop_reason == "max_iterations"
     assert (tmp_path / "b" / resumed.best.model_path).is_file()
+    assert not any(tmp.exists() for tmp in temporaries)
     # a finished run resumes to the same result without learning anything
     again = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path / "b").run(resume=True)
     assert again.history == uninterrupted.history and again.best == uninterrupted.best

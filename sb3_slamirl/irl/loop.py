@@ -36,7 +36,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_slamirl.io import atomic_path, read_json, write_json
+from sb3_slamirl.io import atomic_path, read_json, remove_atomic_temporaries, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, feature_expectations
 from sb3_slamirl.irl.learners import Learner, TrainedPolicy
 from sb3_slamirl.irl.solvers import METHODS, ExpertMatchedError, MarginStep, ProjectionStep, solve_weights
@@ -208,6 +208,8 @@ class MaxMarginIRL:
         """
         cfg = self.config
         stop = self._load(resume)
+        if self.run_dir is not None:  # the folder is this run's: what a killed write left goes
+            remove_atomic_temporaries(self.run_dir)
         best_model: TrainedPolicy | None = None
         best_model_iteration = -1
         if not self.history:
