@@ -246,6 +246,44 @@ def test_killing_the_parent_stops_its_workers(tmp_path):
             parent.kill()
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+def test_sigint_and_sigterm_keep_the_finished_chunks_and_resume_to_the_same_dataset(tmp_path):
+    n, config = 24, CollectConfig(maps=("map1",), width=160, height=120, max_steps=30)
+    reference = tmp_path / "reference"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        collect(reference, n, config, progress_bar=False)
+    argv = ["collect", "-n", str(n), "--workers", "2", "--maps", "map1", "--max-steps", "30", *SMALL, "--no-progress"]
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        out = tmp_path / signum.name
+        parent = subprocess.Popen([sys.executable, "-m", "sb3_slamirl.commands", *argv, "--out", str(out)])
+        try:
+            deadline = time.monotonic() + 120
+            while not list((out / "chunks").glob("ep_*.npz")):  # the workers are recording
+                assert time.monotonic() < deadline and parent.poll() is None, "the collection did not start"
+                time.sleep(0.2)
+            workers = _children(parent.pid)
+            os.kill(parent.pid, signum)  # to the parent alone, as `kill` or a service manager sends it
+            assert parent.wait(timeout=60) == 130, signum.name
+        finally:
+            if parent.poll() is None:
+                parent.kill()
+        deadline = time.monotonic() + 10
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not [pid for pid in workers if _alive(pid)], signum.name
+        kept = {name: digest for name, digest in tree_digest(out).items() if name.startswith("chunks/ep_")}
+        assert kept and not (out / "dataset").exists(), signum.name  # stopped before the end, chunks kept
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            summary = collect(out, n, None, progress_bar=False)
+        assert summary["resumed_from_transitions"] > 0, signum.name  # the kept chunks were reused
+        assert {name: tree_digest(out)[name] for name in kept} == kept, signum.name
+        resumed, uninterrupted = load_transitions(out), load_transitions(reference)
+        for name in TRANSITION_FIELDS:
+            np.testing.assert_array_equal(getattr(resumed, name), getattr(uninterrupted, name), err_msg=name)
+
+
 def test_minari_recovers_the_collections_env(collection):
     from minari.dataset.minari_dataset import MinariDataset
 
