@@ -220,24 +220,37 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _recording(out: Path, *argv: str) -> tuple[subprocess.Popen, set[int]]:
+    """Start ``slamirl collect --out out argv`` (2 workers) and wait until its workers record; the
+    process and its children."""
+    command = [sys.executable, "-m", "sb3_slamirl.commands", "collect", "--out", str(out), "--workers", "2"]
+    parent = subprocess.Popen([*command, "--maps", "map1", "--max-steps", "30", *SMALL, "--no-progress", *argv])
+    deadline = time.monotonic() + 120
+    while not list((out / "chunks").glob("ep_*.npz")):
+        if time.monotonic() > deadline or parent.poll() is not None:
+            parent.kill()
+            pytest.fail("the collection did not start")
+        time.sleep(0.2)
+    return parent, _children(parent.pid)
+
+
+def _survivors(pids: set[int], seconds: float = 10.0) -> list[int]:
+    """The processes of ``pids`` still alive after up to ``seconds``."""
+    deadline = time.monotonic() + seconds
+    while any(_alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return [pid for pid in pids if _alive(pid)]
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
 def test_killing_the_parent_stops_its_workers(tmp_path):
     out = tmp_path / "c"
-    argv = ["collect", "--out", str(out), "-n", "400", "--workers", "2", "--maps", "map1", "--max-steps", "30"]
-    parent = subprocess.Popen([sys.executable, "-m", "sb3_slamirl.commands", *argv, *SMALL, "--no-progress"])
+    parent, workers = _recording(out, "-n", "400")
     try:
-        deadline = time.monotonic() + 120
-        while not list((out / "chunks").glob("ep_*.npz")):  # the workers are recording
-            assert time.monotonic() < deadline and parent.poll() is None, "the collection did not start"
-            time.sleep(0.2)
-        workers = _children(parent.pid)
         assert len(workers) >= 2  # two workers, and multiprocessing's resource tracker
         os.kill(parent.pid, signal.SIGKILL)
         parent.wait()
-        deadline = time.monotonic() + 10
-        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not [pid for pid in workers if _alive(pid)]
+        assert not _survivors(workers)
         chunks = tree_digest(out)
         time.sleep(1.0)
         assert tree_digest(out) == chunks  # nothing more is written
@@ -253,25 +266,16 @@ def test_sigint_and_sigterm_keep_the_finished_chunks_and_resume_to_the_same_data
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         collect(reference, n, config, progress_bar=False)
-    argv = ["collect", "-n", str(n), "--workers", "2", "--maps", "map1", "--max-steps", "30", *SMALL, "--no-progress"]
     for signum in (signal.SIGINT, signal.SIGTERM):
         out = tmp_path / signum.name
-        parent = subprocess.Popen([sys.executable, "-m", "sb3_slamirl.commands", *argv, "--out", str(out)])
+        parent, workers = _recording(out, "-n", str(n))
         try:
-            deadline = time.monotonic() + 120
-            while not list((out / "chunks").glob("ep_*.npz")):  # the workers are recording
-                assert time.monotonic() < deadline and parent.poll() is None, "the collection did not start"
-                time.sleep(0.2)
-            workers = _children(parent.pid)
             os.kill(parent.pid, signum)  # to the parent alone, as `kill` or a service manager sends it
             assert parent.wait(timeout=60) == 130, signum.name
         finally:
             if parent.poll() is None:
                 parent.kill()
-        deadline = time.monotonic() + 10
-        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert not [pid for pid in workers if _alive(pid)], signum.name
+        assert not _survivors(workers), signum.name
         kept = {name: digest for name, digest in tree_digest(out).items() if name.startswith("chunks/ep_")}
         assert kept and not (out / "dataset").exists(), signum.name  # stopped before the end, chunks kept
         with warnings.catch_warnings():
