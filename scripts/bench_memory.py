@@ -4,7 +4,8 @@ A fixed map is built once; the ``random`` map builds a new pybullet scene at eve
 never frees the vertices of a visual shape, not on ``removeBody``, ``resetSimulation`` or even
 ``disconnect``, so every new map costs memory in proportion to its vertices (``CameraWorld`` shares
 them between quads and reuses the shapes of a map it has built before). This prints RSS every
-``--every`` episodes and, per map, its start (after ``--warmup`` episodes), end and growth per episode.
+``--every`` episodes and, per map (each in a fresh process), its start (after ``--warmup`` episodes), end
+and growth per episode.
 
     python scripts/bench_memory.py                        # 200 episodes per map, 160x120, 2 steps each
     python scripts/bench_memory.py --episodes 40 --maps random
@@ -13,7 +14,9 @@ them between quads and reuses the shapes of a map it has built before). This pri
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 from sb3_slamirl.envs import make_env
 from sb3_slamirl.errors import TrackerInitError
@@ -55,8 +58,9 @@ def episodes_rss(map_name: str, episodes: int, warmup: int, every: int, settings
                 done = terminated or truncated
         if episode >= warmup and (episode - warmup + 1) % every == 0:
             print(f"  {map_name} episode {episode - warmup + 1:4d}: RSS {rss_mb():7.1f} MiB", flush=True)
+    end = rss_mb()  # before closing: closing frees the scene, not what pybullet keeps
     env.close()
-    return start, rss_mb()
+    return start, end
 
 
 def main() -> None:
@@ -74,7 +78,10 @@ def main() -> None:
     results = []
     for map_name in args.maps:
         began = time.perf_counter()
-        start, end = episodes_rss(map_name, args.episodes, args.warmup, args.every, settings)
+        # A fresh process per map, so that one map's figures do not start from what another left.
+        with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as process:
+            job = process.submit(episodes_rss, map_name, args.episodes, args.warmup, args.every, settings)
+            start, end = job.result()
         results.append((map_name, start, end, time.perf_counter() - began))
     print(
         f"{args.episodes} episodes per map after {args.warmup} of warm-up, {args.width}x{args.height}, "
