@@ -9,6 +9,7 @@
 See ``docs/navigation.md``.
 """
 
+from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, WaypointFollower, odometry_pose, predict_poses
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 from sb3_slamirl.navigation.planners import Decision, RegularPlanner, SlamSafePlanner
@@ -17,6 +18,7 @@ from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
 
 __all__ = [
     "ActionTable",
+    "CovisibilityPredictor",
     "Decision",
     "GlobalPath",
     "NavigationResult",
