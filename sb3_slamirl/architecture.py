@@ -15,7 +15,16 @@ ROOTS = {"sb3_slamirl": "sb3_slamirl", "sb3_slamirl.envs": "envs", "sb3_slamirl.
 """Module prefix → source folder, relative to the repository (``pyproject.toml``'s ``package-dir``)."""
 
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("foundation", ("sb3_slamirl.errors", "sb3_slamirl.io", "sb3_slamirl.episodes", "sb3_slamirl.architecture")),
+    (
+        "foundation",
+        (
+            "sb3_slamirl.errors",
+            "sb3_slamirl.io",
+            "sb3_slamirl.backends",
+            "sb3_slamirl.episodes",
+            "sb3_slamirl.architecture",
+        ),
+    ),
     (
         "world",
         (

@@ -1,37 +1,32 @@
-"""Episodes in parallel: a process pool whose workers keep their envs and models between jobs.
+"""Episodes in parallel: a pool whose workers, processes or Ray actors, keep their envs and models between jobs.
 
 Every stage (the collection, μ_E, each IRL iteration's μ, Fig. 3, Table 3) runs many single
 episodes with the tracker in the loop, each seeded on its own, so they are independent and their
 results do not depend on which process ran them or in what order. Building a pybullet world takes
 about a second and a model must be loaded once, so a job fetches its env with :func:`cached_env`
 (one per env factory, settings and map, per process) and its model with :func:`cached_model`.
-The pool knows no stage: the caller passes the job function and the env factory.
+The pool knows no stage: the caller passes the job function and the env factory; where the
+workers run is the backend's business (:mod:`sb3_slamirl.backends`).
 
     with EpisodePool(workers=2, env_factory=make_env) as pool:
         parts = sb3_slamirl.irl.pool_expectations(pool, model, config, [("map1", 0), ("map2", 1)], gamma=0.9)
 
-With ``workers=1`` every job runs in this process, on envs this process keeps.
+With the process backend and ``workers=1`` every job runs in this process, on envs this process keeps.
 """
 
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import hashlib
 import io
 import json
-import multiprocessing
-import os
 import pickle
-import signal
-import sys
-import threading
-import time
 from collections.abc import Callable, Iterator, Sequence
-from concurrent import futures
 from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
+
+from sb3_slamirl.backends import Backend, BackendSettings, current_settings, make_backend
 
 EnvFactory = Callable[[str, dict[str, Any]], Any]
 """Builds an env from a map name and settings, as :func:`sb3_slamirl.envs.make_env` does."""
@@ -94,60 +89,25 @@ def close_envs() -> None:
     _ENVS.clear()
 
 
-_PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
-
-
-def _init_worker(parent: int) -> None:
-    _stop_with(parent)
-    # Workers share the machine's cores; each should not also spawn a thread per core.
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    import cv2
-    import torch
-
-    cv2.setNumThreads(1)
-    torch.set_num_threads(1)
-
-
-def _stop_with(parent: int) -> None:
-    """End this worker as soon as process ``parent`` is gone, so that a killed run writes nothing more.
-
-    A parent killed with SIGKILL runs no cleanup, and a worker blocked on its job queue would live on.
-    On Linux the kernel kills the worker with its parent (``PR_SET_PDEATHSIG``); a watcher thread
-    covers other systems and a parent that died before this ran (the worker is then re-parented).
-    """
-    if sys.platform.startswith("linux"):
-        with contextlib.suppress(OSError, AttributeError):
-            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
-
-    def watch() -> None:
-        while os.getppid() == parent:
-            time.sleep(0.5)
-        os._exit(1)
-
-    if os.getppid() != parent:
-        os._exit(1)
-    threading.Thread(target=watch, name="stop-with-parent", daemon=True).start()
-
-
 class EpisodePool:
-    """Run independent jobs, e.g. single episodes, over ``workers`` processes.
+    """Run independent jobs, e.g. single episodes, over ``workers`` workers of a backend.
 
-    :param workers: processes; 1 runs every job in this process.
+    A thin front over :mod:`sb3_slamirl.backends`: worker processes of this machine by default,
+    Ray actors inside a :func:`~sb3_slamirl.backends.use_backend` block that chose Ray. Results
+    come in the jobs' order whatever the backend.
+
+    :param workers: workers; 1 with the process backend runs every job in this process.
     :param env_factory: builds the jobs' envs from ``(map_name, config)`` (see :func:`cached_env`); a
         module-level function, so that workers can import it. Jobs that build no env need none.
+    :param backend: the backend's settings; None takes those of the enclosing ``use_backend`` block.
     """
 
-    def __init__(self, workers: int = 1, env_factory: EnvFactory | None = None) -> None:
-        if workers < 1:
-            raise ValueError(f"workers must be at least 1, got {workers}")
+    def __init__(
+        self, workers: int = 1, env_factory: EnvFactory | None = None, backend: BackendSettings | None = None
+    ) -> None:
         self.workers = workers
         self.env_factory = env_factory
-        self._pool: futures.ProcessPoolExecutor | None = None
-        if workers > 1:
-            context = multiprocessing.get_context("spawn")  # a forked pybullet client is not safe to use
-            self._pool = futures.ProcessPoolExecutor(
-                workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
-            )
+        self.backend: Backend = make_backend(backend or current_settings(), workers)
 
     def __enter__(self) -> EpisodePool:
         return self
@@ -161,16 +121,8 @@ class EpisodePool:
         :param abort: stop running jobs too (an error or Ctrl-C ends the run: waiting for episodes
             whose results nobody will read only delays the exit); jobs that finished are kept.
         """
-        if self._pool is not None:
-            processes = list((self._pool._processes or {}).values())  # the executor has no public handle
-            self._pool.shutdown(wait=not abort, cancel_futures=True)
-            if abort:
-                for process in processes:
-                    process.terminate()
-                for process in processes:
-                    process.join(timeout=5)
-            self._pool = None
-        else:
+        self.backend.close(abort)
+        if not self.backend.remote:
             close_envs()
 
     def map(
@@ -182,40 +134,24 @@ class EpisodePool:
         :param jobs: argument tuples.
         :param on_result: called with ``(index, result)`` as each job finishes, e.g. for progress.
         """
-        results: list[Any] = [None] * len(jobs)
-        if self._pool is None:
-            for i, job in enumerate(jobs):
-                results[i] = fn(*job)
-                if on_result is not None:
-                    on_result(i, results[i])
-            return results
-        pending = {self._pool.submit(fn, *job): i for i, job in enumerate(jobs)}
-        try:
-            for done in futures.as_completed(pending):
-                i = pending[done]
-                results[i] = done.result()
-                if on_result is not None:
-                    on_result(i, results[i])
-        except BaseException:
-            for job in pending:
-                job.cancel()
-            raise
-        return results
+        return self.backend.map(fn, jobs, on_result)
 
     @contextlib.contextmanager
     def shared(self, model: Any) -> Iterator[tuple[str, Any, Any]]:
         """A reference to ``model`` that jobs resolve with :func:`cached_model`, for as long as the block runs.
 
-        Workers get the :func:`portable` form; in this process the model itself is kept under a
-        local key, dropped afterwards so that a later model cannot be confused with it.
+        Workers get the :func:`portable` form (Ray ships it to the cluster once per ``map``); in this
+        process the model itself is kept under a local key, dropped afterwards so that a later model
+        cannot be confused with it.
 
         :param model: anything with SB3's ``predict``.
         """
-        ref = portable(model) if self._pool is not None else (f"local-{id(model)}", None, model)
+        remote = self.backend.remote
+        ref = portable(model) if remote else (f"local-{id(model)}", None, model)
         try:
             yield ref
         finally:
-            if self._pool is None:
+            if not remote:
                 _MODELS.pop(ref[0], None)
 
     def stream(
@@ -236,21 +172,4 @@ class EpisodePool:
         :param wanted: given the number of jobs running, whether to start another.
         :param on_result: called with each result; an exception it raises stops the pool.
         """
-        if self._pool is None:
-            while wanted(0):
-                on_result(fn(*next(jobs)))
-            return
-        in_flight: set[futures.Future] = set()
-        try:
-            while True:
-                while len(in_flight) < self.workers and wanted(len(in_flight)):
-                    in_flight.add(self._pool.submit(fn, *next(jobs)))
-                if not in_flight:
-                    return
-                finished, in_flight = futures.wait(in_flight, return_when=futures.FIRST_COMPLETED)
-                for done in finished:
-                    on_result(done.result())
-        except BaseException:
-            for job in in_flight:
-                job.cancel()
-            raise
+        self.backend.stream(fn, jobs, wanted, on_result)

@@ -11,7 +11,9 @@ a caller would have caught before it existed (``ValueError``, ``FileNotFoundErro
     │   ├── MissingArtifactError   an input that does not exist
     │   └── SettingsMismatchError  artefacts made with different env settings
     ├── TrackerInitError           the tracker could not initialise at reset
-    └── CollectionError            a collection that cannot make progress
+    ├── CollectionError            a collection that cannot make progress
+    └── BackendError               the backend cannot run the jobs (e.g. Ray not installed)
+        └── ClusterUnreachableError  no Ray cluster answers at the address given
 """
 
 from __future__ import annotations
@@ -43,6 +45,14 @@ class TrackerInitError(SlamIrlError, RuntimeError):
 
 class CollectionError(SlamIrlError, RuntimeError):
     """A collection cannot make progress (e.g. the tracker never initialises)."""
+
+
+class BackendError(SlamIrlError, RuntimeError):
+    """The chosen backend cannot run the jobs: Ray missing, or a worker that keeps dying."""
+
+
+class ClusterUnreachableError(BackendError, ConnectionError):
+    """No Ray cluster answers at the address given; the message names it and how to start one."""
 
 
 def settings_mismatch(left: str, a: dict, right: str, b: dict, hint: str = "") -> SettingsMismatchError:

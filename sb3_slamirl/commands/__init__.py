@@ -17,6 +17,7 @@ from types import FrameType, ModuleType
 from typing import Any, NoReturn, TypeVar
 
 from sb3_slamirl import __version__
+from sb3_slamirl.commands.backend import backend_session
 from sb3_slamirl.errors import SlamIrlError
 
 COMMANDS: dict[str, tuple[str, str]] = {
@@ -123,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
     # SIGTERM unwinds like Ctrl-C: pools stop their workers and atomic writes leave no half files.
     signal.signal(signal.SIGTERM, _terminate)
     try:
-        return int(module.run(args) or 0)
+        with backend_session(args):
+            return int(module.run(args) or 0)
     except SlamIrlError as err:
         return refuse(name, err)
     except KeyboardInterrupt:

@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, map_ref, natural, non_negative, out_dir, pixels
 from sb3_slamirl.navigation.certify import CERTIFY_PLANNERS, certification_markdown, certify
 
@@ -29,6 +30,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--seed", type=natural, default=d["seed"], help="first run's seed (start jitter, actuation noise)"
     )
     parser.add_argument("--workers", type=count, default=d["workers"], help="processes running the runs")
+    add_backend_arguments(parser)
     parser.add_argument(
         "--actuation-noise", type=non_negative, default=d["actuation_noise"], help="the env's actuation noise σ"
     )

@@ -7,6 +7,7 @@ import sys
 
 from sb3_slamirl.artifacts import DEFAULT_DATA
 from sb3_slamirl.commands import config_from_args
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, map_name, natural, non_negative, out_dir, pixels
 from sb3_slamirl.data.collect import PAPER_TRANSITIONS, CollectConfig, CollectionError, collect
 
@@ -19,6 +20,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--maps", nargs="+", type=map_name, default=list(d.maps), help="maps visited in turn")
     parser.add_argument("--seed", type=natural, default=d.seed, help="seed of episode 0 (episode e uses seed + e)")
     parser.add_argument("--workers", type=count, default=1, help="processes recording in parallel")
+    add_backend_arguments(parser)
     parser.add_argument("--width", type=pixels, default=d.width, help="image width, pixels")
     parser.add_argument("--height", type=pixels, default=d.height, help="image height, pixels")
     parser.add_argument("--max-steps", type=count, default=d.max_steps, help="episode time limit")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from sb3_slamirl.artifacts import check_model_settings, default_model_path
 from sb3_slamirl.commands import config_from_args, refuse
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_collection
 from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
 
@@ -40,6 +41,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=count, default=d.workers, help="processes running the episodes (not with --record)"
     )
+    add_backend_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

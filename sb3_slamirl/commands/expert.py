@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_slamirl.commands import config_from_args
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import (
     count,
     discount,
@@ -58,6 +59,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=natural, default=d.seed, help="seed of the model and of episode 0 of mu_E")
     parser.add_argument("--compare-random", action="store_true", help="also run a random policy on the same seeds")
     parser.add_argument("--workers", type=count, default=d.workers, help="processes running the mu_E episodes")
+    add_backend_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from sb3_slamirl.commands import config_from_args
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import (
     count,
     map_ref,
@@ -64,6 +65,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--eval-seed", type=natural, default=d.eval_seed, help="first held-out evaluation seed")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out")
     parser.add_argument("--workers", type=count, default=d.workers, help="processes running the mu episodes")
+    add_backend_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -7,6 +7,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, natural, out_dir
 from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import DEFAULT_WORKERS, PROFILES, Profile, Reproduction, check_profile
@@ -28,6 +29,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--workers", type=count, default=DEFAULT_WORKERS, help="processes running episodes in every stage"
     )
+    add_backend_arguments(parser)
     parser.add_argument("--seed", type=natural, default=0, help="base seed of every stage")
     parser.add_argument(
         "--nav-runs", type=count, default=None, help="runs per map and planner (default: the profile's)"
