@@ -125,3 +125,15 @@ def test_backend_settings_are_checked(capsys):
         ray_endpoint("head:port")
     assert main(["expert", "--ray-address", "127.0.0.1:1"]) == 2
     assert "needs the ray backend (--backend ray)" in capsys.readouterr().err
+
+
+def test_navigate_runs_on_ray_as_on_the_process_backend(ray_cluster, tmp_path):
+    runs = {}
+    for backend in ("process", "ray"):
+        out = tmp_path / f"{backend}.json"
+        argv = ["navigate", "--map", "map2", "--runs", "2", "--workers", "2", "--backend", backend, "--json", str(out)]
+        assert main([*argv, "--width", "160", "--height", "120"]) == 0
+        timings = ("wall_time_s", "decision_time_s")
+        runs[backend] = [{k: v for k, v in run.items() if k not in timings} for run in read_json(out)]
+    assert [run["seed"] for run in runs["ray"]] == [0, 1]
+    assert runs["ray"] == runs["process"]

@@ -7,6 +7,7 @@ import inspect
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 from tqdm import tqdm
 
@@ -19,6 +20,7 @@ from sb3_slamirl.artifacts import (
     load_threshold,
 )
 from sb3_slamirl.commands import refuse
+from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import (
     count,
     existing_file,
@@ -31,6 +33,7 @@ from sb3_slamirl.commands.checks import (
     real,
 )
 from sb3_slamirl.envs import MAP_NAMES, TableOneDiscretizer
+from sb3_slamirl.episodes import EpisodePool, cached_model
 from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.path import UnreachableGoalError
 from sb3_slamirl.navigation.run import PLANNERS, POSE_SOURCES, navigate
@@ -85,6 +88,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="write a rerun recording (.rrd) and a top-down PNG (per seed with --runs)",
     )
     parser.add_argument("--json", type=out_file, default=None, help="also write the result as JSON here")
+    parser.add_argument("--workers", type=count, default=1, help="workers running the runs of --runs")
+    add_backend_arguments(parser)
+
+
+def navigation_run(model_ref: tuple, seed: int, record: Path | None, options: dict[str, Any]) -> Any:
+    """One run of ``slamirl navigate --runs`` (a pool job): :func:`navigate` with the referenced model.
+
+    :param model_ref: the planner's model (None for planners without one), as
+        :meth:`~sb3_slamirl.episodes.EpisodePool.shared` gives it.
+    :param seed: the run's seed.
+    :param record: the run's recording, or None.
+    :param options: the other :func:`navigate` arguments, the same for every run.
+    """
+    return navigate(seed=seed, model=cached_model(model_ref), record=record, **options)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -93,7 +110,6 @@ def run(args: argparse.Namespace) -> int:
     :param args: parsed arguments.
     """
     env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
-    results = []
     start = time.perf_counter()
     try:
         model, threshold = args.model, args.threshold
@@ -110,28 +126,22 @@ def run(args: argparse.Namespace) -> int:
                     f"TPR {choice.tpr:.2f}, FPR {choice.fpr:.2f}, Youden's J {choice.youden_j:.2f}"
                 )
         # A bar over the runs, each run's outcome printed above it: one run can take a minute (the oracle's).
-        bar = tqdm(range(args.seed, args.seed + args.runs), desc="navigate", unit="run", disable=args.runs == 1)
-        for seed in bar:
-            record = args.record
-            if record is not None and args.runs > 1:
-                record = Path(record).with_name(f"{Path(record).stem}_seed{seed}{Path(record).suffix}")
-            result = navigate(
-                args.map,
-                args.planner,
-                seed,
-                model=model,
-                threshold=threshold,
-                data_dir=args.data,
-                goal=args.goal,
-                goal_radius=args.goal_radius,
-                max_steps=args.max_steps,
-                pose_source=args.pose,
-                actuation_noise=args.actuation_noise,
-                record=record,
-                env_kwargs=env_kwargs,
-                start_jitter=tuple(args.start_jitter),
-            )
-            results.append(result)
+        bar = tqdm(total=args.runs, desc="navigate", unit="run", disable=args.runs == 1)
+        options = {
+            "map_name": args.map,
+            "planner": args.planner,
+            "threshold": threshold,
+            "data_dir": args.data,
+            "goal": args.goal,
+            "goal_radius": args.goal_radius,
+            "max_steps": args.max_steps,
+            "pose_source": args.pose,
+            "actuation_noise": args.actuation_noise,
+            "env_kwargs": env_kwargs,
+            "start_jitter": tuple(args.start_jitter),
+        }
+
+        def show(i: int, result: Any) -> None:
             shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
             tqdm.write(
                 f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
@@ -139,6 +149,17 @@ def run(args: argparse.Namespace) -> int:
                 f"{result.n_unsafe} unsafe actions refused, {result.n_replans} replans{shown}, "
                 f"{result.wall_time_s:.1f} s"
             )
+            bar.update()
+
+        with EpisodePool(args.workers) as pool, pool.shared(model) as ref:
+            jobs = []
+            for seed in range(args.seed, args.seed + args.runs):
+                record = args.record
+                if record is not None and args.runs > 1:
+                    record = Path(record).with_name(f"{Path(record).stem}_seed{seed}{Path(record).suffix}")
+                jobs.append((ref, seed, record, options))
+            results = pool.map(navigation_run, jobs, on_result=show)
+        bar.close()
     except (ValueError, FileNotFoundError, UnreachableGoalError) as err:
         return refuse("navigate", err)
     if args.runs > 1:
