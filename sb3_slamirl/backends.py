@@ -337,7 +337,11 @@ def connect_ray(settings: BackendSettings, workers: int) -> bool:
     try:
         ray.init(address=settings.address, **quiet)
     except (ConnectionError, RuntimeError) as err:
-        raise ClusterUnreachableError(f"could not join the Ray cluster at {settings.address}: {err}") from err
+        raise ClusterUnreachableError(
+            f"could not join the Ray cluster at {settings.address}: {err}; a cluster with token authentication "
+            "(ray start's default since Ray 2.59) also needs RAY_AUTH_MODE=token here and its token "
+            "(`ray get-auth-token` on the head, in ~/.ray/auth_token or RAY_AUTH_TOKEN)"
+        ) from err
     return True
 
 
