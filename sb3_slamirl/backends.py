@@ -331,17 +331,32 @@ def connect_ray(settings: BackendSettings, workers: int) -> bool:
         "logging_level": logging.INFO if settings.verbose else logging.ERROR,
         "configure_logging": True,
     }
-    if settings.address is None:
-        ray.init(num_cpus=workers, object_store_memory=LOCAL_OBJECT_STORE_BYTES, include_dashboard=False, **quiet)
-        return True
+    # ray.init installs a SIGTERM handler that aborts the process; the slamirl commands' own unwinds
+    # like Ctrl-C and keeps what finished, so it is put back (only the main thread sets handlers).
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
     try:
-        ray.init(address=settings.address, **quiet)
-    except (ConnectionError, RuntimeError) as err:
-        raise ClusterUnreachableError(
-            f"could not join the Ray cluster at {settings.address}: {err}; a cluster with token authentication "
-            "(ray start's default since Ray 2.59) also needs RAY_AUTH_MODE=token here and its token "
-            "(`ray get-auth-token` on the head, in ~/.ray/auth_token or RAY_AUTH_TOKEN)"
-        ) from err
+        if settings.address is None:
+            # "local" starts a new instance even where RAY_ADDRESS is set or a `ray start` cluster runs here.
+            ray.init(
+                address="local",
+                num_cpus=workers,
+                object_store_memory=LOCAL_OBJECT_STORE_BYTES,
+                include_dashboard=False,
+                **quiet,
+            )
+        else:
+            try:
+                ray.init(address=settings.address, **quiet)
+            except (ConnectionError, RuntimeError) as err:
+                raise ClusterUnreachableError(
+                    f"could not join the Ray cluster at {settings.address}: {err}; a cluster with token "
+                    "authentication (ray start's default since Ray 2.59) also needs RAY_AUTH_MODE=token here "
+                    "and its token (`ray get-auth-token` on the head, in ~/.ray/auth_token or RAY_AUTH_TOKEN)"
+                ) from err
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return True
 
 

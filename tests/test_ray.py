@@ -6,6 +6,8 @@ One local Ray instance (2 CPUs) serves the module: starting one costs seconds.
 import os
 import signal
 import socket
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -137,3 +139,21 @@ def test_navigate_runs_on_ray_as_on_the_process_backend(ray_cluster, tmp_path):
         runs[backend] = [{k: v for k, v in run.items() if k not in timings} for run in read_json(out)]
     assert [run["seed"] for run in runs["ray"]] == [0, 1]
     assert runs["ray"] == runs["process"]
+
+
+def test_sigterm_stops_a_ray_run_like_ctrl_c(tmp_path):
+    # ray.init installs a SIGTERM handler that aborts the process; the command's own must survive it.
+    out = tmp_path / "data"
+    argv = ["collect", "--out", str(out), "-n", "400", "--maps", "map1", "--backend", "ray", "--no-progress"]
+    run = subprocess.Popen([sys.executable, "-m", "sb3_slamirl.commands", *argv], stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not (out / "config.json").exists():  # written once Ray is up, before the first episode
+            assert time.monotonic() < deadline and run.poll() is None, "the collection did not start"
+            time.sleep(0.2)
+        run.send_signal(signal.SIGTERM)
+        assert run.wait(timeout=60) == 130
+        assert "stopped; what had finished is kept" in run.stderr.read()
+    finally:
+        if run.poll() is None:
+            run.kill()
