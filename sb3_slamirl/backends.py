@@ -337,6 +337,9 @@ def connect_ray(settings: BackendSettings, workers: int) -> bool:
     previous = signal.getsignal(signal.SIGTERM) if main else None
     try:
         if settings.address is None:
+            # Ray runs its workers 15 nicer than itself by default: on a shared machine they starved
+            # behind everything else, where the process pool's workers run as the command does.
+            os.environ.setdefault("RAY_worker_niceness", "0")
             # "local" starts a new instance even where RAY_ADDRESS is set or a `ray start` cluster runs here.
             ray.init(
                 address="local",

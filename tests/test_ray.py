@@ -73,6 +73,8 @@ def test_ray_gives_the_process_pools_episodes_in_order(ray_cluster, model):
         # A job's own exception reaches the caller as it is, not wrapped by Ray.
         with pytest.raises(ValueError, match="unknown map"):
             pool.map(episode_expectations, [(None, CONFIG, "nowhere", 0, 0.9, False, make_env)])
+        # The actors run as nice as this process, as the process pool's workers do (Ray's default adds 15).
+        assert pool.map(os.nice, [(0,), (0,)]) == [os.nice(0)] * 2
     assert sorted(finished) == [0, 1, 2, 3]
     assert_same_episodes(process_episodes(model, episodes), on_ray)
 
