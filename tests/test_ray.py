@@ -98,9 +98,9 @@ def test_reproduce_on_ray_gives_the_process_backends_report(ray_cluster, tmp_pat
     # depends on nothing learnt, is certified once and reused by both.
     reports, certified = {}, tmp_path / "certify"
     certify(["map2"], runs=1, planners=("oracle",), out=certified, workers=1, env_kwargs=SMALL)
-    for backend, workers in (("process", 1), ("ray", 2)):
-        with use_backend(BackendSettings(backend), workers):
-            run = Reproduction(tmp_path / backend, TINY, workers=workers, label="tiny", certify_dir=certified)
+    for backend in ("process", "ray"):  # 1 worker: a process's episodes in this one, a Ray actor's in its own
+        with use_backend(BackendSettings(backend)):
+            run = Reproduction(tmp_path / backend, TINY, workers=1, label="tiny", certify_dir=certified)
             write_report(run, run.run())
         reports[backend] = read_json(tmp_path / backend / "report.json")
     assert reports["ray"] == reports["process"]
