@@ -34,20 +34,25 @@ from sb3_slamirl.io import atomic_path
 from sb3_slamirl.irl.expectations import RandomPolicy, feature_expectations, pool_expectations
 from sb3_slamirl.survival import Survival, write_survival
 
-AGENTS = ("random", "expert", "irl")
-_AGENT_COLORS = {"random": "#9e9e9e", "expert": "#1f77b4", "irl": "#d62728"}
+AGENTS = ("random", "expert", "irl", "irl-rich")
+"""Agents ``slamirl evaluate`` knows; ``irl-rich`` is the IRL reward over the richer state (``irl/rich_model.zip``)."""
+DEFAULT_AGENTS = ("random", "expert", "irl")
+"""The paper's Fig. 3 agents, compared unless asked otherwise."""
+_AGENT_PLANNERS = {"expert": "rl", "irl": "irl", "irl-rich": "irl-rich"}  # the model each learnt agent loads
+_AGENT_COLORS = {"random": "#9e9e9e", "expert": "#1f77b4", "irl": "#d62728", "irl-rich": "#2ca02c"}
 
 
 @dataclass(frozen=True)
 class EvaluateConfig:
     """Settings of ``slamirl evaluate``; the command's flags take their defaults from here.
 
-    :param agents: agents to compare, of :data:`AGENTS`.
+    :param agents: agents to compare, of :data:`AGENTS` (default :data:`DEFAULT_AGENTS`).
     :param episodes: episodes per agent.
     :param maps: maps cycled through (None: the collection's).
     :param seed: reset seed of episode 0 (1000: unseen by the collection).
     :param expert: expert model (None: ``slamirl expert``'s).
     :param irl: IRL agent model (None: ``slamirl irl``'s best).
+    :param irl_rich: the ``irl-rich`` model (None: ``logs/irl/rich_model.zip``, written by ``slamirl reproduce``).
     :param data: collection folder whose ``config.json`` sets the env.
     :param max_steps: step cap per episode (None: the collection's).
     :param out: output folder.
@@ -55,12 +60,13 @@ class EvaluateConfig:
     :param workers: processes running the episodes (1 with ``record``).
     """
 
-    agents: tuple[str, ...] = AGENTS
+    agents: tuple[str, ...] = DEFAULT_AGENTS
     episodes: int = 20
     maps: tuple[str, ...] | None = None
     seed: int = 1000
     expert: Path | None = None
     irl: Path | None = None
+    irl_rich: Path | None = None
     data: Path = DEFAULT_DATA
     max_steps: int | None = None
     out: Path = DEFAULT_EVALUATE
@@ -242,10 +248,20 @@ def _save(fig: Any, path: str | os.PathLike) -> Path:
     return path
 
 
+def model_path(config: EvaluateConfig, agent: str) -> Path | None:
+    """The model file ``config`` names for a learnt ``agent`` (None: the default of its command)."""
+    return {"expert": config.expert, "irl": config.irl, "irl-rich": config.irl_rich}[agent]
+
+
+def agent_planner(agent: str) -> str:
+    """The planner whose model a learnt ``agent`` is (``expert`` is the ``rl`` planner's)."""
+    return _AGENT_PLANNERS[agent]
+
+
 def load_agent(name: str, path: str | Path | None, probe_env: Any | None, seed: int) -> Any:
     """The agent called ``name``: a seeded random policy, or a TabularQ loaded from ``path``.
 
-    :param name: ``random``, ``expert`` or ``irl``.
+    :param name: one of :data:`AGENTS`.
     :param path: the model file of a learnt agent; None uses :func:`sb3_slamirl.artifacts.default_model_path`.
     :param probe_env: an env whose spaces the random policy samples (unused by the learnt agents).
     :param seed: seed of the random policy.
@@ -253,7 +269,7 @@ def load_agent(name: str, path: str | Path | None, probe_env: Any | None, seed: 
     """
     if name == "random":
         return RandomPolicy(probe_env.observation_space, probe_env.action_space, seed=seed)
-    return load_model("rl" if name == "expert" else "irl", path)
+    return load_model(_AGENT_PLANNERS[name], path)
 
 
 def rollouts(
@@ -336,7 +352,7 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
     # The learnt agents first: a missing model fails before any env is built.
     for name in config.agents:
         if name != "random":
-            models[name] = load_agent(name, getattr(config, name), None, config.seed)
+            models[name] = load_agent(name, model_path(config, name), None, config.seed)
     if "random" in config.agents:
         probe = make_env(maps[0], {"width": 64, "height": 48})  # its spaces only
         models["random"] = load_agent("random", None, probe, config.seed)

@@ -29,7 +29,7 @@ from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
 from sb3_slamirl.envs import PAPER_MAPS, make_map
 from sb3_slamirl.episodes import EpisodePool, portable
-from sb3_slamirl.evaluation import EvaluateConfig, evaluate
+from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
 from sb3_slamirl.expert import ExpertConfig, train_expert
 from sb3_slamirl.io import read_json, readable, write_json
 from sb3_slamirl.irl.rich import write_rich_model
@@ -292,6 +292,8 @@ class Reproduction:
             data=self.data_dir,
             expert=self.expert_dir / "expert.zip",
             irl=self._irl_model(),
+            irl_rich=self.irl_dir / RICH_MODEL,
+            agents=AGENTS,
             out=self.eval_dir,
             max_steps=self.profile.eval_max_steps,
             workers=self.workers,

@@ -43,7 +43,7 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     ]
     data = read_json(tmp_path / "report.json")
     assert [row["feature"] for row in data["table2"]["rows"]][-1] == "slam_failure"
-    assert {a["agent"] for a in data["fig3"]["agents"]} == {"random", "expert", "irl"}
+    assert {a["agent"] for a in data["fig3"]["agents"]} == {"random", "expert", "irl", "irl-rich"}
     by_planner = {row["planner"]: row for row in data["table3"]}
     assert by_planner["regular"]["fisher_p_vs_regular"] is None and 0 <= by_planner["irl"]["fisher_p_vs_regular"] <= 1
     rich = read_json(tmp_path / "navigate" / "map2_irl-rich_seed0.json")

@@ -9,7 +9,7 @@ from sb3_slamirl.artifacts import check_model_settings, default_model_path
 from sb3_slamirl.commands import config_from_args, refuse
 from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_collection
-from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
+from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, agent_planner, evaluate, model_path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--expert", type=existing_file, default=d.expert, help="expert model (default: slamirl expert's)"
     )
     parser.add_argument("--irl", type=existing_file, default=d.irl, help="IRL agent model (default: slamirl irl's)")
+    parser.add_argument(
+        "--irl-rich", type=existing_file, default=d.irl_rich, help="irl-rich model (default: logs/irl/rich_model.zip)"
+    )
     parser.add_argument("--data", type=Path, default=d.data, help="collection folder whose config.json sets the env")
     parser.add_argument(
         "--max-steps", type=count, default=d.max_steps, help="step cap per episode (default: the collection's)"
@@ -53,8 +56,8 @@ def run(args: argparse.Namespace) -> int:
         require_collection(args.data)  # the env's settings come from it: never fall back to defaults
         for agent in args.agents:
             if agent != "random":  # a model learnt in another env than the one it would be evaluated in
-                planner = "rl" if agent == "expert" else "irl"
-                check_model_settings(getattr(args, agent) or default_model_path(planner), args.data)
+                path = model_path(config_from_args(EvaluateConfig, args), agent)
+                check_model_settings(path or default_model_path(agent_planner(agent)), args.data)
         evaluate(config_from_args(EvaluateConfig, args))
     except (ValueError, FileNotFoundError) as err:
         return refuse("evaluate", err)
