@@ -12,6 +12,9 @@ N_TURNS = 37
 TURNS_DEG: np.ndarray = np.linspace(-27.0, 27.0, N_TURNS)
 """Heading change of each turn index, degrees: -27° to 27° in 1.5° steps (Table 1's Δθ grid)."""
 
+ODOM_TURN_SCALE_DEG = 30.0
+"""The observation's ``odom_turn`` (index 7) is the last step's commanded Δθ divided by this."""
+
 N_ACTIONS = 2 * N_TURNS
 """Size of the env's ``Discrete`` action space."""
 

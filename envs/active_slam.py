@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from sb3_slamirl.envs.actions import N_ACTIONS, decode_action, encode_action
+from sb3_slamirl.envs.actions import N_ACTIONS, ODOM_TURN_SCALE_DEG, decode_action, encode_action
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.maps import MAP_NAMES, load_map_spec, make_map
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
@@ -449,7 +449,7 @@ class ActiveSlamEnv(gym.Env):
                 r.state == TrackingState.POOR,
                 r.state == TrackingState.LOST,
                 direction,
-                turn_deg / 30.0,
+                turn_deg / ODOM_TURN_SCALE_DEG,
                 distance,
                 collision,
                 np.clip(x / 10.0, -_ODOM_LIMIT, _ODOM_LIMIT),

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.envs.actions import N_ACTIONS, N_TURNS, TURNS_DEG
+from sb3_slamirl.envs.actions import N_ACTIONS, N_TURNS, ODOM_TURN_SCALE_DEG, TURNS_DEG
 from sb3_slamirl.features import DELTA_THETA_RANGE_DEG, FOV_CAP
 
 N_STATE_BINS = 20
@@ -33,8 +33,6 @@ N_TURN_BINS = 20
 
 TURN_BIN_DEG = DELTA_THETA_RANGE_DEG / N_TURN_BINS
 """Width of a |Δθ| bin: 1.5°."""
-
-_ODOM_TURN_SCALE_DEG = DELTA_THETA_RANGE_DEG  # observation index 7 is the last step's Δθ / 30°
 
 
 def fit_fov_cap(delta_fov: Any, quantile: float = 0.99) -> int:
@@ -193,7 +191,7 @@ class RichDiscretizer:
             raise ValueError("observation indices 1, 6 and 7 must be finite")
         tracked = np.searchsorted(self.inlier_edges, np.round(vectors[:, 1] * FOV_CAP), side="left")
         backward = (vectors[:, 6] < 0).astype(np.int64)
-        turn = self._turn_bins(vectors[:, 7] * _ODOM_TURN_SCALE_DEG)
+        turn = self._turn_bins(vectors[:, 7] * ODOM_TURN_SCALE_DEG)
         return (tracked * 2 + backward) * self.n_turn_bins + turn
 
     def _turn_bins(self, turns_deg: np.ndarray) -> np.ndarray:

@@ -54,11 +54,12 @@ def run(args: argparse.Namespace) -> int:
     """
     try:
         require_collection(args.data)  # the env's settings come from it: never fall back to defaults
-        for agent in args.agents:
+        config = config_from_args(EvaluateConfig, args)
+        for agent in config.agents:
             if agent != "random":  # a model learnt in another env than the one it would be evaluated in
-                path = model_path(config_from_args(EvaluateConfig, args), agent)
+                path = model_path(config, agent)
                 check_model_settings(path or default_model_path(agent_planner(agent)), args.data)
-        evaluate(config_from_args(EvaluateConfig, args))
+        evaluate(config)
     except (ValueError, FileNotFoundError) as err:
         return refuse("evaluate", err)
     return 0

@@ -18,6 +18,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from sb3_slamirl.envs.actions import ODOM_TURN_SCALE_DEG
 from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.features import FOV_CAP
@@ -232,9 +233,9 @@ class SlamSafePlanner(RegularPlanner):
         self.name = name
         self.discretizer = discretizer
         self._columns = np.array([discretizer.action(a) for a in range(len(actions))], dtype=int)
-        # The last-motion fields each action leaves in the observation: direction, Δθ / 30°, a full step, no bump.
+        # The last-motion fields each action leaves in the observation: direction, turn, a full step, no bump.
         self._motion = np.column_stack(
-            [actions.directions, actions.turns_deg / 30.0, np.ones(len(actions)), np.zeros(len(actions))]
+            [actions.directions, actions.turns_deg / ODOM_TURN_SCALE_DEG, np.ones(len(actions)), np.zeros(len(actions))]
         )
         self._detoured = False
 
