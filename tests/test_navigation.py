@@ -400,5 +400,6 @@ def test_slam_safe_planner_refuses_a_turn_predicted_to_lose_the_features(table_o
     decision = planner.act(np.zeros(14, dtype=np.float32), pose, keypoints)
     assert ACTIONS.turns_deg[decision.preferred] > 20 and overlap[decision.preferred] < 20
     assert not decision.safe and overlap[decision.action] >= 20
+    assert decision.reason.startswith(f"unsafe: predicted ΔFOV {overlap[decision.preferred]} < 20")
     # Without the tracker's keypoints nothing is predicted and the path's turn is taken.
     assert planner.act(np.zeros(14, dtype=np.float32), pose).action == decision.preferred

@@ -338,8 +338,10 @@ class SlamSafePlanner(RegularPlanner):
                 reason = "follow path"
             elif preferred_safe:
                 reason = f"the path ahead needs unsafe motions; safe plan {motion}"
-            else:
+            elif q[preferred] < self.threshold:
                 reason = f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
+            else:  # the table allows it, but it is predicted to lose the tracker's features
+                reason = f"unsafe: predicted ΔFOV {overlap[preferred]} < {self.min_overlap}; safe detour {motion}"
         self._detoured = action != preferred
         self._remember(pose, action)
         return Decision(action, preferred, preferred_safe, reason, float(q[action]), replanned)
