@@ -22,6 +22,10 @@ class Wall:
     starting with ``texture_density × texture_period`` metres of ``texture`` (a poster) followed by
     ``gap_texture`` (plain, where a feature tracker finds nothing). A tracker driving along a wall of
     density 0.3 keeps enough features; one turning towards it may not.
+
+    ``texture_offset`` is where in its texture the wall starts (metres along the texture's width); None,
+    the default, starts the ``i``-th wall of a map at ``1.37 i`` metres, so that walls sharing a texture
+    look different. ``random``'s wall tiles set it, so that a tile looks alike wherever it stands.
     """
 
     start: tuple[float, float]
@@ -32,8 +36,11 @@ class Wall:
     texture_density: float = 1.0
     texture_period: float = 3.0
     gap_texture: str | None = "plain_white"
+    texture_offset: float | None = None
 
     def __post_init__(self) -> None:
+        if self.texture_offset is not None and not math.isfinite(self.texture_offset):
+            raise ValueError(f"texture_offset must be finite, got {self.texture_offset!r}")
         if not 0.0 <= self.texture_density <= 1.0:
             raise ValueError(f"texture_density must lie in [0, 1], got {self.texture_density!r}")
         if not (self.texture_period > 0 and math.isfinite(self.texture_period)):
@@ -90,6 +97,10 @@ class MapSpec:
     :param robot_radius: radius used to inflate walls in the occupancy grid, metres.
     :param floor_patches: floor rectangles drawn over the base floor with their own texture, e.g.
         a checkerboard room next to a plain corridor.
+    :param tiled: build each wall, and each floor cut into ``FLOOR_CHUNK_M`` squares, as a shape in its own
+        frame (see :class:`sb3_slamirl.envs.world.CameraWorld`): pieces alike in all but their place on the
+        whole-metre grid then share one shape, within a map and across maps, as ``random``'s do. False
+        (the default, the certified maps') builds every mesh in world coordinates.
     """
 
     name: str
@@ -102,6 +113,7 @@ class MapSpec:
     robot_radius: float = 0.2
     occupancy: np.ndarray | None = None
     floor_patches: list[FloorPatch] = field(default_factory=list)
+    tiled: bool = False
 
     def __post_init__(self) -> None:
         if self.occupancy is None:
@@ -131,6 +143,12 @@ class MapSpec:
         """A JSON-ready dict of the map (without the occupancy grid, which :meth:`from_dict` rebuilds)."""
         data = asdict(self)
         data.pop("occupancy")
+        for wall in data["walls"]:
+            # Left out at its default, so that the maps made before it existed keep their fingerprints.
+            if wall["texture_offset"] is None:
+                del wall["texture_offset"]
+        if not data["tiled"]:
+            del data["tiled"]
         return data
 
     def fingerprint(self) -> str:
@@ -143,8 +161,9 @@ class MapSpec:
         """The map of a dict written by :meth:`to_dict` (or by hand: see ``docs/env.md``).
 
         :param data: ``name``, ``walls`` (each ``start``, ``end``, ``texture`` and optional ``height``,
-            ``thickness``, ``texture_density``, ``texture_period``, ``gap_texture``), ``bounds``, and
-            optional ``floor_texture``, ``floor_patches``, ``starts``, ``goals``, ``resolution``, ``robot_radius``.
+            ``thickness``, ``texture_density``, ``texture_period``, ``gap_texture``, ``texture_offset``),
+            ``bounds``, and optional ``floor_texture``, ``floor_patches``, ``starts``, ``goals``, ``resolution``,
+            ``robot_radius``, ``tiled``.
         :raises ValueError: naming a missing or malformed entry.
         """
         if not isinstance(data, dict):

@@ -10,7 +10,8 @@ wall and floor a route crosses, and with the sharpness of its turns:
   poster at the corner.
 - ``map4``: long plain corridors (2 m wide) and two sharp 90° turns between textured rooms;
   only two small posters on the way.
-- ``random``: a seeded procedural room with interior walls, mixed textures.
+- ``random``: a seeded procedural room with interior walls, mixed textures, built from a finite set of
+  wall tiles and floor chunks.
 - ``textureless``: a plain room where no tracker can initialise (used by tests).
 """
 
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from sb3_slamirl.envs.map_spec import FloorPatch, MapSpec, Wall
+from sb3_slamirl.envs.textures import TEXTURES
 
 MAP_NAMES: tuple[str, ...] = ("map1", "map2", "map3", "map4", "random", "textureless")
 """Every name :func:`make_map` accepts."""
@@ -37,6 +39,18 @@ _TEXTURED = tuple(f"poster{i}" for i in range(12)) + tuple(f"brick{i}" for i in 
 _PLAIN_WALLS = ("plain_white", "plain_grey", "plain_beige")
 _RANDOM_DENSITIES = (1.0, 0.5)
 """Texture densities of the random map's textured walls."""
+
+RANDOM_TILE_M = 2.0
+"""Length of the wall tiles ``random`` maps are made of."""
+
+_RANDOM_WIDTHS_M, _RANDOM_DEPTHS_M = (10, 12, 14, 16), (8, 10, 12)
+"""Sizes of ``random``'s halls along x and y, metres: whole tiles."""
+
+_RANDOM_OFFSETS_M = (0.0, 1.0, 2.0, 3.0)
+"""Where in its texture a ``random`` wall stretch starts, metres."""
+
+_RANDOM_FLOORS = ("checker0", "checker1", "checker2", "plain_floor", "plain_floor", "plain_floor")
+"""``random``'s floors: half the maps a checkerboard, half plain with a checkerboard patch over one half."""
 
 
 def _w(x0: float, y0: float, x1: float, y1: float, texture: str | None, density: float = 1.0, **kwargs) -> Wall:
@@ -144,44 +158,84 @@ def _textureless() -> MapSpec:
     )
 
 
+def _tiles(
+    start: tuple[float, float], end: tuple[float, float], texture: str, density: float, offset: float
+) -> list[Wall]:
+    """An axis-aligned wall a whole number of :data:`RANDOM_TILE_M` long, as one :class:`Wall` per tile.
+
+    The texture runs on from tile to tile (each starts :data:`RANDOM_TILE_M` further into it) from
+    ``offset``; a sparse wall (``density`` < 1) carries one poster per tile.
+    """
+    (x0, y0), (x1, y1) = start, end
+    n = round(math.hypot(x1 - x0, y1 - y0) / RANDOM_TILE_M)
+    dx, dy = (x1 - x0) / n, (y1 - y0) / n
+    width = TEXTURES[texture].size_m[0]
+    return [
+        _w(
+            x0 + k * dx,
+            y0 + k * dy,
+            x0 + (k + 1) * dx,
+            y0 + (k + 1) * dy,
+            texture,
+            density,
+            texture_period=RANDOM_TILE_M,
+            texture_offset=(offset + k * RANDOM_TILE_M) % width,
+        )
+        for k in range(n)
+    ]
+
+
 def _random_map(seed: int) -> MapSpec:
-    """A rectangular hall with axis-aligned interior walls; start and goal in one connected free region."""
+    """A rectangular hall with axis-aligned interior walls; start and goal in one connected free region.
+
+    Built from a finite set of pieces, so that pybullet, which never frees a shape's vertices, holds a
+    bounded amount whatever the number of maps: every wall is a run of :data:`RANDOM_TILE_M` tiles on the
+    whole-metre grid, each starting at one of :data:`_RANDOM_OFFSETS_M` in its texture, and the floor's
+    edges lie on that grid too (``MapSpec.tiled``: each piece is a shape in its own frame).
+    """
     rng = np.random.default_rng(seed)
     # Redraw the layout in the rare case no textured wall has room in front of it for the start.
     while True:
-        xmax, ymax = float(rng.integers(10, 17)), float(rng.integers(8, 14))
+        xmax, ymax = float(rng.choice(_RANDOM_WIDTHS_M)), float(rng.choice(_RANDOM_DEPTHS_M))
         textures = list(rng.permutation(_TEXTURED))
         walls: list[Wall] = []
 
-        def texture(pool: list[str] = textures) -> tuple[str, float]:
+        def stretch(
+            start: tuple[float, float], end: tuple[float, float], pool: list[str] = textures, walls: list[Wall] = walls
+        ) -> None:
             # Mostly textured, each texture at most once while any remain, half of them as sparse posters
             # (the texture_density knob); some plain stretches.
             if rng.random() < 0.3 or not pool:
-                return str(rng.choice(_PLAIN_WALLS)), 1.0
-            return str(pool.pop()), float(rng.choice(_RANDOM_DENSITIES))
+                texture, density = str(rng.choice(_PLAIN_WALLS)), 1.0
+            else:
+                texture, density = str(pool.pop()), float(rng.choice(_RANDOM_DENSITIES))
+            walls.extend(_tiles(start, end, texture, density, float(rng.choice(_RANDOM_OFFSETS_M))))
 
         corners = [(0.0, 0.0), (xmax, 0.0), (xmax, ymax), (0.0, ymax)]
         for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
-            length = math.hypot(x1 - x0, y1 - y0)
-            cuts = np.sort(rng.uniform(0, length, size=max(1, int(length // 4))))
-            points = [0.0, *cuts.tolist(), length]
-            for s0, s1 in itertools.pairwise(points):
-                if s1 - s0 > 1e-6:
-                    a, b = s0 / length, s1 / length
-                    walls.append(
-                        _w(x0 + a * (x1 - x0), y0 + a * (y1 - y0), x0 + b * (x1 - x0), y0 + b * (y1 - y0), *texture())
-                    )
+            # Each side cut into stretches at whole tiles, about one cut per 4 m.
+            tiles = round(math.hypot(x1 - x0, y1 - y0) / RANDOM_TILE_M)
+            cuts = rng.choice(np.arange(1, tiles), size=max(1, tiles // 2), replace=False)
+            points = [0, *sorted(int(c) for c in cuts), tiles]
+            for k0, k1 in itertools.pairwise(points):
+                a, b = k0 / tiles, k1 / tiles
+                stretch((x0 + a * (x1 - x0), y0 + a * (y1 - y0)), (x0 + b * (x1 - x0), y0 + b * (y1 - y0)))
         for _ in range(int(rng.integers(2, 5))):
-            length = float(rng.uniform(2.0, 5.0))
-            x, y = float(rng.uniform(2.0, xmax - 2.0)), float(rng.uniform(2.0, ymax - 2.0))
-            if rng.random() < 0.5:
-                walls.append(_w(x, y, min(x + length, xmax - 1.5), y, *texture()))
-            else:
-                walls.append(_w(x, y, x, min(y + length, ymax - 1.5), *texture()))
-        floor = "checker0" if rng.random() < 0.5 else "plain_floor"
-        patches = [] if floor == "checker0" else [FloorPatch((0.0, xmax / 2, 0.0, ymax), "checker1")]
+            # 1 or 2 tiles from a whole-metre point at least 2 m from the outer walls, ending 2 m short of them.
+            x, y = float(rng.integers(2, xmax - 3)), float(rng.integers(2, ymax - 3))
+            along_x = bool(rng.random() < 0.5)
+            room = ((xmax - 2.0 - x) if along_x else (ymax - 2.0 - y)) // RANDOM_TILE_M
+            length = RANDOM_TILE_M * min(int(rng.integers(1, 3)), int(room))
+            stretch((x, y), (x + length, y) if along_x else (x, y + length))
+        floor = str(rng.choice(_RANDOM_FLOORS))
+        patches = [] if floor != "plain_floor" else [FloorPatch((0.0, xmax / 2, 0.0, ymax), "checker1")]
         spec = MapSpec(
-            name="random", walls=walls, bounds=(0.0, xmax, 0.0, ymax), floor_texture=floor, floor_patches=patches
+            name="random",
+            walls=walls,
+            bounds=(0.0, xmax, 0.0, ymax),
+            floor_texture=floor,
+            floor_patches=patches,
+            tiled=True,
         )
         start = _start_facing_texture(spec, rng)
         if start is not None:
@@ -191,9 +245,17 @@ def _random_map(seed: int) -> MapSpec:
     return spec
 
 
+_START_DISTANCE_M = 2.93
+"""How far in front of its wall ``random``'s start stands. Not a multiple of 0.05 m off the wall's
+whole-metre line, so neither the start nor the initialisation glide's 0.05 m steps from it put the
+camera in the plane of a row of the 0.5 m vertex grid: TinyRenderer takes seconds, not milliseconds,
+over a frame whose camera plane holds vertices (map1 from (3, 1, pi) too)."""
+
+
 def _start_facing_texture(spec: MapSpec, rng: np.random.Generator) -> tuple[float, float, float] | None:
-    """A pose 3 m in front of a fully textured wall, facing it with nothing in between, so a tracker can
-    initialise there (it then glides towards the wall); None when no wall qualifies."""
+    """A pose about 3 m (:data:`_START_DISTANCE_M`) in front of a fully textured wall, facing it with
+    nothing in between, so a tracker can initialise there (it then glides towards the wall); None when no
+    wall qualifies."""
     candidates = []
     for wall in spec.walls:
         a, b = np.asarray(wall.start), np.asarray(wall.end)
@@ -204,7 +266,7 @@ def _start_facing_texture(spec: MapSpec, rng: np.random.Generator) -> tuple[floa
         for side in (1.0, -1.0):
             ray = [mid + side * normal * d for d in np.arange(0.4, 4.01, 0.2)]
             if all(spec.is_free(*p) for p in ray):
-                x, y = mid + side * normal * 3.0
+                x, y = mid + side * normal * _START_DISTANCE_M
                 candidates.append((float(x), float(y), math.atan2(-side * normal[1], -side * normal[0])))
     return candidates[rng.integers(len(candidates))] if candidates else None
 

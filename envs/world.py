@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib
+import itertools
 import math
 import os
 import sys
@@ -62,11 +63,12 @@ _PLAIN_RGBA = (0.6, 0.6, 0.6, 1.0)
 """Colour of walls and floors without a texture."""
 
 _FLOOR_PATCH_Z = 0.002
+"""Floor patches float this far above the floor so they never z-fight with it."""
+
 TILE_M = 0.5
 """Largest quad edge. TinyRenderer drops a triangle with a vertex behind the camera instead of clipping
 it, so big quads would vanish when the robot stands on or beside them; small ones lose only what is
 out of view anyway."""
-"""Floor patches float this far above the floor so they never z-fight with it."""
 
 
 def camera_pose(x: float, y: float, yaw: float, camera_height: float = CAMERA_HEIGHT_M) -> np.ndarray:
@@ -99,6 +101,24 @@ def _seam_splits(start: float, length: float, period: float) -> list[tuple[float
         pieces.append((s0, s1, t0 - k, (start + s1) / period - k))
         s0 = s1
     return pieces
+
+
+FLOOR_CHUNK_M = 4.0
+"""Floors are built in squares of this size on a world grid (cut at its multiples), each its own shape."""
+
+_X, _Y = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+
+
+def _anchor(x: float, y: float) -> np.ndarray:
+    """The whole-metre grid corner at or below ``(x, y)``, on the floor: the origin of a tiled map's piece."""
+    return np.array([math.floor(x), math.floor(y), 0.0])
+
+
+def _chunks(start: float, end: float) -> list[tuple[float, float]]:
+    """``[start, end]`` cut at the multiples of :data:`FLOOR_CHUNK_M` strictly inside it."""
+    cuts = np.arange(math.floor(start / FLOOR_CHUNK_M) + 1, math.ceil(end / FLOOR_CHUNK_M)) * FLOOR_CHUNK_M
+    points = [start, *(float(c) for c in cuts if start < c < end), end]
+    return list(itertools.pairwise(points))
 
 
 def _quad_mesh(
@@ -145,8 +165,10 @@ class CameraWorld:
     Memory: pybullet frees a body's render data on ``removeBody`` but never the vertices of a visual
     shape (nor on ``resetSimulation`` or ``disconnect``: measured for issue 16), so the world keeps
     every shape it creates, keyed by its mesh, and a map it has built before costs nothing more.
-    A new map, such as ``random`` draws at each reset, costs about 400 bytes per new vertex
-    (:attr:`vertices_created`; ``scripts/bench_memory.py`` measures it).
+    A new map costs about 400 bytes per new vertex (:attr:`vertices_created`), except where its pieces
+    exist already: a tiled map (:attr:`MapSpec.tiled`, as every ``random`` map is) builds each wall and
+    floor chunk in its own frame, so that ``random``'s finite set of pieces, once built, serves every
+    new map (``scripts/bench_memory.py`` measures it).
 
     :param map_spec: a :class:`MapSpec`, or a map name understood by :func:`sb3_slamirl.envs.make_map`.
     :param width: image width, pixels.
@@ -244,9 +266,21 @@ class CameraWorld:
             self.vertices_created += len(vertices)
         return self._shapes[key]
 
-    def _add_mesh(self, mesh: tuple[list, list, list, list], texture: str | None) -> None:
+    def _add_mesh(self, mesh: tuple[list, list, list, list], texture: str | None, anchor: np.ndarray) -> None:
+        """Add a body of ``mesh`` (in the local frame of ``anchor``, a world point) placed at ``anchor``.
+
+        A mesh in a local frame is the same shape wherever it stands, so pieces repeated across a map, or
+        across maps (``random``'s wall tiles and floor chunks), share one shape. Placed, a mesh renders
+        nearly but not exactly as the same mesh in world coordinates (float32 rounding moves a few edge
+        pixels), so untiled maps pass the origin and keep their world-coordinate meshes.
+        """
         shape = self._shape(mesh, [1.0, 1.0, 1.0, 1.0] if texture else list(_PLAIN_RGBA))
-        body = pybullet.createMultiBody(baseMass=0, baseVisualShapeIndex=shape, physicsClientId=self._client)
+        body = pybullet.createMultiBody(
+            baseMass=0,
+            baseVisualShapeIndex=shape,
+            basePosition=[float(anchor[0]), float(anchor[1]), float(anchor[2])],
+            physicsClientId=self._client,
+        )
         if texture:
             pybullet.changeVisualShape(body, -1, textureUniqueId=self._texture(texture), physicsClientId=self._client)
         self._bodies.append(body)
@@ -255,8 +289,13 @@ class CameraWorld:
         spec = self.map_spec
         up = np.array([0.0, 0.0, 1.0])
         for index, wall in enumerate(spec.walls):
-            a = np.array([*wall.start, 0.0])
-            b = np.array([*wall.end, 0.0])
+            # A tiled map's walls are each built in the frame of their start point's whole-metre corner, so
+            # walls alike in all but their place on that grid share their shapes; the others, the certified
+            # maps among them, in world coordinates, as their certification rendered them (placing a mesh
+            # moves its pixels by float32 rounding).
+            anchor = _anchor(wall.start[0], wall.start[1]) if spec.tiled else np.zeros(3)
+            a = np.array([*wall.start, 0.0]) - anchor
+            b = np.array([*wall.end, 0.0]) - anchor
             length = float(np.linalg.norm(b - a))
             if length < 1e-6:
                 continue
@@ -264,12 +303,13 @@ class CameraWorld:
             n = np.array([-d[1], d[0], 0.0])
             half = wall.thickness / 2.0
             pieces = wall.pieces()
+            # Walls sharing a texture start at different places in it, so their views differ; the stretches
+            # of one wall continue its texture where the previous stretch left off.
+            offset = index * 1.37 if wall.texture_offset is None else wall.texture_offset
             for k, (s0, s1, texture) in enumerate(pieces):
                 size = TEXTURES[texture].size_m if texture else (1.0, 1.0)
-                # Walls sharing a texture start at different places in it, so their views differ; the
-                # stretches of one wall continue its texture where the previous stretch left off.
-                u_start = (index * 1.37 + s0) % size[0]
-                u_back = (index * 1.37 + length - s1) % size[0]
+                u_start = (offset + s0) % size[0]
+                u_back = (offset + length - s1) % size[0]
                 p0, p1 = a + s0 * d, a + s1 * d
                 meshes = [
                     # +n face: the viewer stands on the +n side, u runs along -d (the viewer's right).
@@ -283,21 +323,28 @@ class CameraWorld:
                     meshes.append(_quad_mesh(b - half * n, n, up, wall.thickness, wall.height, size, u_start))
                 merged: tuple[list, list, list, list] = ([], [], [], [])
                 for vertices, indices, uvs, normals in meshes:
-                    offset = len(merged[0])
+                    offset_index = len(merged[0])
                     merged[0].extend(vertices)
-                    merged[1].extend(i + offset for i in indices)
+                    merged[1].extend(i + offset_index for i in indices)
                     merged[2].extend(uvs)
                     merged[3].extend(normals)
-                self._add_mesh(merged, texture)
+                self._add_mesh(merged, texture, anchor)
         xmin, xmax, ymin, ymax = spec.bounds
         floor_patches = [((xmin, xmax, ymin, ymax), spec.floor_texture, 0.0)]
         floor_patches += [(patch.bounds, patch.texture, _FLOOR_PATCH_Z) for patch in spec.floor_patches]
         for (x0, x1, y0, y1), texture, z in floor_patches:
             size = TEXTURES[texture].size_m if texture else (1.0, 1.0)
-            # Seen from above (+z): u along +x, v along +y. Textures are anchored to world (0, 0).
-            origin = np.array([x0, y0, z])
-            mesh = _quad_mesh(origin, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), x1 - x0, y1 - y0, size, x0, y0)
-            self._add_mesh(mesh, texture)
+            # Seen from above (+z): u along +x, v along +y. Textures are anchored to world (0, 0). A tiled
+            # map's floors are cut into chunks on a FLOOR_CHUNK_M grid, each in its own frame: the chunks of
+            # floors whose edges lie on the whole-metre grid are a few shapes, whatever their sizes.
+            cut = _chunks if spec.tiled else lambda start, end: [(start, end)]
+            for cx0, cx1 in cut(x0, x1):
+                for cy0, cy1 in cut(y0, y1):
+                    anchor = _anchor(cx0, cy0) if spec.tiled else np.zeros(3)
+                    origin = np.array([cx0 - anchor[0], cy0 - anchor[1], z])
+                    u0, v0 = cx0 % size[0], cy0 % size[1]
+                    mesh = _quad_mesh(origin, _X, _Y, cx1 - cx0, cy1 - cy0, size, u0, v0)
+                    self._add_mesh(mesh, texture, anchor)
 
     def camera_pose(self, x: float, y: float, yaw: float) -> np.ndarray:
         """Camera-to-world pose ``T_wc`` (4×4, OpenCV axes) of a robot at ``(x, y, yaw)`` in this world."""

@@ -2,10 +2,11 @@
 
 A fixed map is built once; the ``random`` map builds a new pybullet scene at every reset. pybullet
 never frees the vertices of a visual shape, not on ``removeBody``, ``resetSimulation`` or even
-``disconnect``, so every new map costs memory in proportion to its vertices (``CameraWorld`` shares
-them between quads and reuses the shapes of a map it has built before). This prints RSS every
-``--every`` episodes and, per map (each in a fresh process), its start (after ``--warmup`` episodes), end
-and growth per episode.
+``disconnect``, so ``CameraWorld`` reuses its shapes, and ``random`` maps are made of a finite set
+of pieces (``MapSpec.tiled``): once those exist, a new map costs no memory. RSS still swings with
+the map on show (its bodies' render data), so this prints RSS every ``--every`` episodes and, per map
+(each in a fresh process), its start (after ``--warmup`` episodes), end, growth per episode and the
+range of the printed samples.
 
     python scripts/bench_memory.py                        # 200 episodes per map, 160x120, 2 steps each
     python scripts/bench_memory.py --episodes 40 --maps random
@@ -31,7 +32,9 @@ def rss_mb() -> float:
     raise RuntimeError("no VmRSS line in /proc/self/status")
 
 
-def episodes_rss(map_name: str, episodes: int, warmup: int, every: int, settings: dict) -> tuple[float, float]:
+def episodes_rss(
+    map_name: str, episodes: int, warmup: int, every: int, settings: dict
+) -> tuple[float, float, list[float]]:
     """Run ``episodes`` seeded random-policy episodes on one env; RSS after ``warmup`` of them and at the end.
 
     :param map_name: a built-in map name.
@@ -39,11 +42,11 @@ def episodes_rss(map_name: str, episodes: int, warmup: int, every: int, settings
     :param warmup: episodes run first, so that lazily allocated buffers (textures, tracker) are in place.
     :param every: print RSS every this many episodes.
     :param settings: env settings, as a collection's ``config.json``.
-    :return: RSS in MiB after the warm-up and at the end.
+    :return: RSS in MiB after the warm-up, at the end, and every ``every`` episodes.
     """
     env = make_env(map_name, settings)
     env.action_space.seed(0)
-    start = rss_mb()
+    start, samples = rss_mb(), []
     for episode in range(warmup + episodes):
         if episode == warmup:
             start = rss_mb()
@@ -57,10 +60,11 @@ def episodes_rss(map_name: str, episodes: int, warmup: int, every: int, settings
                 _, _, terminated, truncated, _ = env.step(env.action_space.sample())
                 done = terminated or truncated
         if episode >= warmup and (episode - warmup + 1) % every == 0:
-            print(f"  {map_name} episode {episode - warmup + 1:4d}: RSS {rss_mb():7.1f} MiB", flush=True)
+            samples.append(rss_mb())
+            print(f"  {map_name} episode {episode - warmup + 1:4d}: RSS {samples[-1]:7.1f} MiB", flush=True)
     end = rss_mb()  # before closing: closing frees the scene, not what pybullet keeps
     env.close()
-    return start, end
+    return start, end, samples
 
 
 def main() -> None:
@@ -81,15 +85,18 @@ def main() -> None:
         # A fresh process per map, so that one map's figures do not start from what another left.
         with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as process:
             job = process.submit(episodes_rss, map_name, args.episodes, args.warmup, args.every, settings)
-            start, end = job.result()
-        results.append((map_name, start, end, time.perf_counter() - began))
+            start, end, samples = job.result()
+        results.append((map_name, start, end, samples or [end], time.perf_counter() - began))
     print(
         f"{args.episodes} episodes per map after {args.warmup} of warm-up, {args.width}x{args.height}, "
         f"at most {args.max_steps} steps each"
     )
-    for map_name, start, end, seconds in results:
+    for map_name, start, end, samples, seconds in results:
         per_episode = (end - start) / args.episodes
-        print(f"{map_name:>8}: RSS {start:.1f} -> {end:.1f} MiB, {per_episode:+.3f} MiB per episode ({seconds:.0f} s)")
+        print(
+            f"{map_name:>8}: RSS {start:.1f} -> {end:.1f} MiB, {per_episode:+.3f} MiB per episode, "
+            f"{min(samples):.1f}-{max(samples):.1f} MiB on the way ({seconds:.0f} s)"
+        )
 
 
 if __name__ == "__main__":

@@ -26,7 +26,42 @@ def test_bad_wall_settings_name_the_value(kwargs):
         Wall((0.0, 0.0), (1.0, 0.0), "poster0", **kwargs)
 
 
-@pytest.mark.parametrize("name", ["map1", "map2", "map3", "map4"])
+def test_certified_maps_keep_their_fingerprints():
+    """Certified results are reused by map fingerprint: these are the maps' fingerprints as certified."""
+    assert {name: make_map(name).fingerprint() for name in ("map1", "map2", "map3", "map4", "textureless")} == {
+        "map1": "2ac55d3baa01d29733abacf35eda9f55e2de2485",
+        "map2": "d93c5a88d9cb7312719c30b2322fdd51a737dabc",
+        "map3": "f061429df2d45d978797d12829c2488aba0125d6",
+        "map4": "c89c278d63c44787b1add878d8323e50ffc59d19",
+        "textureless": "ab7dfed74f773a1ec7350a3fb9478a4679cfddaf",
+    }
+
+
+def test_random_maps_are_varied_and_made_of_grid_tiles():
+    """``random`` stays varied (sizes, textures, densities, interior walls, floors) though built from a finite
+    set of pieces: 2 m wall tiles from whole-metre points, at whole-metre offsets into their textures."""
+    specs = [make_map("random", seed=seed) for seed in range(12)]
+    assert len({spec.bounds for spec in specs}) > 3
+    assert len({spec.floor_texture for spec in specs}) >= 3 and any(spec.floor_patches for spec in specs)
+    walls = [wall for spec in specs for wall in spec.walls]
+    assert len({wall.texture for wall in walls}) > 15 and {wall.texture_density for wall in walls} == {1.0, 0.5}
+    for spec in specs:
+        assert spec.tiled and all(spec.is_free(*pose[:2]) for pose in [*spec.starts.values(), *spec.goals.values()])
+        xmax, ymax = spec.bounds[1], spec.bounds[3]
+        interior = [w for w in spec.walls if 0 < w.start[0] < xmax and 0 < w.start[1] < ymax]
+        assert 2 <= len(interior) <= 8
+        # The start faces a fully textured wall about 3 m ahead, the goal is far from it.
+        x, y, yaw = spec.starts["S"]
+        assert not spec.is_free(x + 3.1 * np.cos(yaw), y + 3.1 * np.sin(yaw))
+        assert np.hypot(spec.goals["G"][0] - x, spec.goals["G"][1] - y) > 3.0
+        for wall in spec.walls:
+            assert wall.length == pytest.approx(2.0) and wall.texture_offset in (0.0, 1.0, 2.0, 3.0)
+            assert all(float(c).is_integer() for c in (*wall.start, *wall.end))
+    assert make_map("random", seed=5).fingerprint() == make_map("random", seed=5).fingerprint()
+    assert make_map("random", seed=5).fingerprint() != make_map("random", seed=6).fingerprint()
+
+
+@pytest.mark.parametrize("name", ["map1", "map2", "map3", "map4", "random"])
 def test_built_in_maps_survive_a_json_round_trip(tmp_path, name):
     spec = make_map(name)
     path = tmp_path / f"{name}.json"
@@ -34,6 +69,7 @@ def test_built_in_maps_survive_a_json_round_trip(tmp_path, name):
     loaded = load_map_spec(path)
     assert loaded.walls == spec.walls and loaded.starts == spec.starts and loaded.goals == spec.goals
     assert np.array_equal(loaded.occupancy, spec.occupancy)
+    assert loaded.tiled == spec.tiled and loaded.floor_patches == spec.floor_patches
 
 
 def test_a_python_map_file_defines_map_spec(tmp_path):
