@@ -27,7 +27,14 @@ from typing import Any
 import numpy as np
 from tqdm import tqdm
 
-from sb3_slamirl.artifacts import DEFAULT_DATA, DEFAULT_EVALUATE, collection_config, load_model
+from sb3_slamirl.artifacts import (
+    DEFAULT_DATA,
+    DEFAULT_EVALUATE,
+    check_model_settings,
+    collection_config,
+    default_model_path,
+    load_model,
+)
 from sb3_slamirl.envs import PAPER_MAPS, make_env
 from sb3_slamirl.episodes import EpisodePool, spread
 from sb3_slamirl.io import atomic_path
@@ -340,6 +347,8 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
     :return: one :meth:`Survival.summary` per agent.
     :raises ValueError: fewer than one episode.
     :raises FileNotFoundError: a learnt agent's model is missing (before any env is built).
+    :raises SettingsMismatchError: a learnt agent's model was learnt with other env settings than the
+        collection ``config.data`` records (before any env is built).
     """
     if config.episodes < 1:
         raise ValueError(f"--episodes must be at least 1, got {config.episodes}")
@@ -349,10 +358,13 @@ def evaluate(config: EvaluateConfig) -> list[dict[str, Any]]:
         env_config = {**env_config, "max_steps": config.max_steps}
     maps = list(config.maps or env_config.get("maps") or PAPER_MAPS)
     models: dict[str, Any] = {}
-    # The learnt agents first: a missing model fails before any env is built.
+    # The learnt agents first: a missing model, or one learnt in another env than the one it would be
+    # evaluated in, fails before any env is built.
     for name in config.agents:
         if name != "random":
-            models[name] = load_agent(name, model_path(config, name), None, config.seed)
+            path = model_path(config, name) or default_model_path(agent_planner(name))
+            check_model_settings(path, config.data)
+            models[name] = load_agent(name, path, None, config.seed)
     if "random" in config.agents:
         probe = make_env(maps[0], {"width": 64, "height": 48})  # its spaces only
         models["random"] = load_agent("random", None, probe, config.seed)

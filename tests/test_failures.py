@@ -53,6 +53,35 @@ def expert_dir(collection, tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def irl_run(collection, expert_dir, tmp_path_factory):
+    """A finished ``slamirl irl`` run of one learnt iteration (``iteration_001/model.zip``)."""
+    out = tmp_path_factory.mktemp("irl")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main([*irl_argv(collection, expert_dir, out), "--resume"]) == 0
+    return out
+
+
+def irl_argv(data: Path, expert: Path, out: Path) -> list[str]:
+    """``slamirl irl``'s arguments of :func:`irl_run`."""
+    return [
+        "irl",
+        *("--expert", str(expert), "--data", str(data), "--out", str(out)),
+        *("--max-iterations", "1", "--epsilon", "1e-9", "--episodes", "1", "--eval-episodes", "1", "--n-sweeps", "20"),
+    ]
+
+
+def other_resolution_expert(expert: Path, scratch: Path) -> Path:
+    """A copy of ``expert`` whose mu_E (and thus model) records 320x240 instead of the collection's 160x120."""
+    other = scratch / "expert_320x240"
+    if not other.exists():
+        shutil.copytree(expert, other)
+        mu = json.loads((other / "mu_expert.json").read_text())
+        (other / "mu_expert.json").write_text(json.dumps({**mu, "env": {**mu["env"], "width": 320, "height": 240}}))
+    return other
+
+
 def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[str]]]:
     """``(what is wrong, argv)`` for every subcommand; ``OUT`` stands for the guarded output folder."""
     not_a_folder = scratch / "a_file"
@@ -60,10 +89,7 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
     truncated_model = scratch / "truncated.zip"
     truncated_model.write_bytes((expert / "expert.zip").read_bytes()[:200])
     no_data = str(scratch / "nope")
-    other_expert = scratch / "expert_320x240"  # mu_E measured at another resolution than the data's
-    shutil.copytree(expert, other_expert)
-    mu = json.loads((other_expert / "mu_expert.json").read_text())
-    (other_expert / "mu_expert.json").write_text(json.dumps({**mu, "env": {**mu["env"], "width": 320, "height": 240}}))
+    other_expert = other_resolution_expert(expert, scratch)  # mu_E measured at another resolution than the data's
     other_model = other_expert / "expert.zip"  # recorded with that mu_E's settings
     return [
         ("collect: zero width", ["collect", "--out", "OUT", "--width", "0"]),
@@ -177,6 +203,62 @@ def test_a_failing_expert_run_leaves_the_expert_folder_unchanged(collection, exp
     assert "could not initialise" in capsys.readouterr().err
     assert tree_digest(out) == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["expert"]  # no staging folder left beside it
+
+
+def test_irl_resume_with_data_of_other_settings_is_refused_before_any_work(
+    collection, expert_dir, irl_run, tmp_path, capsys
+):
+    """The checkpoint records the env settings: resuming with a collection of another resolution (and an
+    expert that matches it) fails with one line naming both sides, and leaves the run as it was."""
+    run = tmp_path / "irl"
+    shutil.copytree(irl_run, run)
+    data = tmp_path / "data_320x240"
+    shutil.copytree(collection, data)
+    config = json.loads((data / "config.json").read_text())
+    (data / "config.json").write_text(json.dumps({**config, "width": 320, "height": 240}))
+    before = tree_digest(run)
+    capsys.readouterr()
+    assert main([*irl_argv(data, other_resolution_expert(expert_dir, tmp_path), run), "--resume"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("slamirl irl: error: the IRL run "), lines
+    assert "checkpoint.json" in lines[0] and str(data) in lines[0], lines[0]
+    assert "width 160 vs 320" in lines[0] and "height 120 vs 240" in lines[0], lines[0]
+    assert tree_digest(run) == before
+
+
+def test_irl_resume_learns_a_truncated_iteration_model_again(collection, expert_dir, irl_run, tmp_path, capsys):
+    """A finished run whose iteration model was truncated learns it again on resume (as ``slamirl reproduce``
+    resumes its IRL stage), the same model as before, instead of a later stage failing on it."""
+    from sb3_slamirl.policies import TabularQ
+
+    run = tmp_path / "irl"
+    shutil.copytree(irl_run, run)
+    model = run / "iteration_001" / "model.zip"
+    original = TabularQ.load(model).q_table.copy()
+    model.write_bytes(model.read_bytes()[:500])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["navigate", "--planner", "irl", "--model", str(model), "--json", str(tmp_path / "r.json")]) == 2
+        assert "corrupt" in capsys.readouterr().err
+        assert main([*irl_argv(collection, expert_dir, run), "--resume"]) == 0
+    assert np.array_equal(TabularQ.load(model).q_table, original)
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["best_model"] == str(model)
+    changed = {"wall_seconds": summary["wall_seconds"], "best_model": str(model)}
+    assert summary == {**json.loads((irl_run / "summary.json").read_text()), **changed}
+
+
+def test_the_library_evaluate_refuses_a_model_of_other_settings(collection, expert_dir, tmp_path):
+    """``sb3_slamirl.evaluation.evaluate`` checks the models' settings itself, as ``slamirl evaluate`` does."""
+    from sb3_slamirl.errors import SettingsMismatchError
+    from sb3_slamirl.evaluation import EvaluateConfig, evaluate
+
+    other_model = other_resolution_expert(expert_dir, tmp_path) / "expert.zip"
+    out = tmp_path / "evaluate"
+    config = EvaluateConfig(agents=("random", "expert"), episodes=1, expert=other_model, data=collection, out=out)
+    with pytest.raises(SettingsMismatchError, match=r"width 320 vs 160.*height 240 vs 120"):
+        evaluate(config)
+    assert not out.exists()
 
 
 def test_resume_over_a_truncated_chunk_equals_the_uninterrupted_dataset(collection, tmp_path):

@@ -1,3 +1,4 @@
+import json
 import warnings
 
 import numpy as np
@@ -6,6 +7,7 @@ import torch
 from gridworlds import grid_setting
 
 from sb3_slamirl.envs.gridworld import FeatureGridWorld
+from sb3_slamirl.errors import SettingsMismatchError
 from sb3_slamirl.io import atomic_path
 from sb3_slamirl.irl import (
     IRLConfig,
@@ -98,6 +100,37 @@ def test_resume_checks_the_settings(setting, tmp_path):
     assert (tmp_path / "checkpoint.json").is_file()
     with pytest.raises(ValueError, match="other settings"):
         MaxMarginIRL(learner, env, mu_expert, IRLConfig(**FAST, max_iterations=2), run_dir=tmp_path).run(resume=True)
+
+
+def test_resume_learns_a_damaged_model_again_as_it_was(setting, tmp_path):
+    """A finished run whose iteration model was truncated (or lost) learns it again on resume: the same
+    weights and seed give the same model, so what later reads it (evaluate, reproduce) finds it whole."""
+    env, learner, mu_expert = setting
+    config = IRLConfig(**FAST, method="projection", max_iterations=2, epsilon=1e-6)
+    finished = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path).run()
+    paths = [tmp_path / record.model_path for record in finished.history if record.model_path]
+    assert len(paths) == 2
+    originals = [TabularQ.load(path).q_table.copy() for path in paths]
+    paths[0].write_bytes(paths[0].read_bytes()[:300])  # truncated
+    paths[1].unlink()  # lost
+    with pytest.raises(ValueError, match="corrupt"):
+        TabularQ.load(paths[0])
+    resumed = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path).run(resume=True)
+    assert resumed.history == finished.history and resumed.best == finished.best
+    for path, original in zip(paths, originals):
+        assert np.array_equal(TabularQ.load(path).q_table, original), path
+
+
+def test_resume_refuses_other_env_settings(setting, tmp_path):
+    env, learner, mu_expert = setting
+    config = IRLConfig(**FAST, max_iterations=1)
+    MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path, env_settings={"width": 160, "height": 120}).run()
+    assert json.loads((tmp_path / "checkpoint.json").read_text())["env"] == {"width": 160, "height": 120}
+    other = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path, env_settings={"width": 320, "height": 120})
+    with pytest.raises(SettingsMismatchError, match=r"checkpoint.json.*width 160 vs 320"):
+        other.run(resume=True)
+    same = MaxMarginIRL(learner, env, mu_expert, config, run_dir=tmp_path, env_settings={"width": 160, "height": 120})
+    assert same.run(resume=True).stop_reason
 
 
 def test_bad_config():

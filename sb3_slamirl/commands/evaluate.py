@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from sb3_slamirl.artifacts import check_model_settings, default_model_path
 from sb3_slamirl.commands import config_from_args, refuse
 from sb3_slamirl.commands.backend import add_backend_arguments
 from sb3_slamirl.commands.checks import count, existing_file, map_ref, natural, out_dir, out_file, require_collection
-from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, agent_planner, evaluate, model_path
+from sb3_slamirl.evaluation import AGENTS, EvaluateConfig, evaluate
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -54,12 +53,7 @@ def run(args: argparse.Namespace) -> int:
     """
     try:
         require_collection(args.data)  # the env's settings come from it: never fall back to defaults
-        config = config_from_args(EvaluateConfig, args)
-        for agent in config.agents:
-            if agent != "random":  # a model learnt in another env than the one it would be evaluated in
-                path = model_path(config, agent)
-                check_model_settings(path or default_model_path(agent_planner(agent)), args.data)
-        evaluate(config)
+        evaluate(config_from_args(EvaluateConfig, args))  # it refuses models learnt with other settings
     except (ValueError, FileNotFoundError) as err:
         return refuse("evaluate", err)
     return 0

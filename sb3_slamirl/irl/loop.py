@@ -21,13 +21,15 @@ policy's, each learnt policy's) is estimated with it, so ``w · μ`` is what eac
 
 Every iteration is checkpointed atomically to ``run_dir/checkpoint.json`` (models beside it).
 Each iteration's randomness derives from ``(seed, iteration)`` alone, so ``run(resume=True)``
-after an interruption continues with exactly the history an uninterrupted run would have.
+after an interruption continues with exactly the history an uninterrupted run would have, and
+learns again, as it was, any recorded iteration's model that is missing or damaged.
 """
 
 from __future__ import annotations
 
 import json
 import time
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -36,6 +38,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_slamirl.errors import settings_mismatch
 from sb3_slamirl.io import atomic_path, read_json, remove_atomic_temporaries, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, feature_expectations
 from sb3_slamirl.irl.learners import Learner, TrainedPolicy
@@ -160,6 +163,9 @@ class MaxMarginIRL:
     :param estimator: ``estimator(model, n_episodes, seed) -> FeatureExpectations`` replaces
         :func:`feature_expectations` on ``env``/``eval_env``, e.g. to spread episodes over several
         maps as μ_E was measured. It must be deterministic given ``seed``.
+    :param env_settings: the env settings the run's μ and models depend on (``slamirl irl`` records
+        :func:`sb3_slamirl.artifacts.env_record`); the checkpoint keeps them, and resuming with other ones
+        raises :class:`~sb3_slamirl.errors.SettingsMismatchError`. None records and checks nothing.
     """
 
     def __init__(
@@ -172,8 +178,10 @@ class MaxMarginIRL:
         eval_env: gym.Env | None = None,
         on_iteration: Callable[[IterationRecord], None] | None = None,
         estimator: Callable[[Any, int, int], FeatureExpectations] | None = None,
+        env_settings: dict[str, Any] | None = None,
     ) -> None:
         self.config = config or IRLConfig()
+        self.env_settings = None if env_settings is None else json.loads(json.dumps(env_settings))
         if isinstance(mu_expert, FeatureExpectations):
             mu_expert = self._failure_model(mu_expert)
         self.mu_expert = np.array(mu_expert, dtype=np.float64)
@@ -210,6 +218,7 @@ class MaxMarginIRL:
         stop = self._load(resume)
         if self.run_dir is not None:  # the folder is this run's: what a killed write left goes
             remove_atomic_temporaries(self.run_dir)
+            self._relearn_damaged_models()
         best_model: TrainedPolicy | None = None
         best_model_iteration = -1
         if not self.history:
@@ -342,9 +351,26 @@ class MaxMarginIRL:
         """The settings as they read back from the checkpoint (tuples become lists)."""
         return json.loads(json.dumps(asdict(self.config)))
 
+    def _relearn_damaged_models(self) -> None:
+        """Learn again every recorded iteration whose model is missing or damaged (a truncated copy, a disk
+        that filled): with its recorded weights and its seed, it is the model the iteration learnt."""
+        assert self.run_dir is not None
+        for record in self.history:
+            if record.model_path is None or record.weights is None:
+                continue
+            path = self.run_dir / record.model_path
+            if _intact_zip(path):
+                continue
+            model = self.learner.learn(
+                np.asarray(record.weights, dtype=np.float64), seed=self.config.seed + record.iteration
+            )
+            with atomic_path(path) as tmp:
+                model.save(tmp)
+
     def _state(self, stop: dict[str, Any] | None) -> dict[str, Any]:
         return {
             "config": self._config_json(),
+            "env": self.env_settings,
             "mu_expert": self.mu_expert.tolist(),
             "history": [asdict(record) for record in self.history],
             "timings": self.timings,
@@ -364,8 +390,29 @@ class MaxMarginIRL:
         state = read_json(path, "IRL checkpoint")
         if state.get("config") != self._config_json():
             raise ValueError(f"{path} was written with other settings: {state.get('config')} (now {self.config})")
+        recorded = state.get("env")
+        if recorded is not None and self.env_settings is not None:
+            # As sb3_slamirl.artifacts.check_settings: a setting only one side records is not compared.
+            shared = [key for key in recorded if key in self.env_settings]
+            if any(recorded[key] != self.env_settings[key] for key in shared):
+                raise settings_mismatch(
+                    f"the IRL run {path}",
+                    {key: recorded[key] for key in shared},
+                    "this run's env",
+                    {key: self.env_settings[key] for key in shared},
+                    "resume it with the env settings it was run with, or start another run folder",
+                )
         if not np.array_equal(np.asarray(state["mu_expert"]), self.mu_expert):
             raise ValueError(f"{path} was written for another mu_expert: {state['mu_expert']}")
         self.history = [IterationRecord(**record) for record in state["history"]]
         self.timings = list(state["timings"])
         return state["stop"]
+
+
+def _intact_zip(path: Path) -> bool:
+    """Whether ``path`` is a whole zip file, every member's CRC checked (what a model is saved as)."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.testzip() is None
+    except (OSError, zipfile.BadZipFile, EOFError):
+        return False

@@ -13,7 +13,8 @@ tracker in the loop over episodes that cycle through the expert's maps exactly a
 that same failure model. The best iteration is the one whose policy survives longest on held-out
 seeds (``--select-by mean_length``), the paper's measure of SLAM-safe behaviour.
 
-Outputs under ``--out``: ``checkpoint.json`` (the whole history; ``--resume`` continues it),
+Outputs under ``--out``: ``checkpoint.json`` (the whole history and the env settings; ``--resume``
+continues it, refuses data of other settings, and learns again an iteration's model that is damaged),
 ``iteration_*/model.zip``, ``table2.json`` and ``table2.md`` (learnt weights next to the paper's),
 and ``summary.json`` (stop reason, iterations, wall time, best iteration).
 """
@@ -179,15 +180,21 @@ def run_irl(config: IRLRunConfig) -> Any:
         # mu_expert.json holds the variable-horizon sums; each failed episode gains the absorbing tail
         mu_expert = mu_expert + absorbing_tail(expert["lengths"], expert["terminated"], gamma, absorbing).mean(axis=0)
     dataset_dir = resolve_dataset(config.data)
-    data = load_transitions(dataset_dir)
     env_config = collection_config(dataset_dir)
     if config.max_steps is not None:
         env_config = {**env_config, "max_steps": config.max_steps}
-    # mu_E and every mu of the loop must come from one env: the settings travel with the artefacts
+    # mu_E and every mu of the loop must come from one env: the settings travel with the artefacts, the
+    # run's own checkpoint included, and are compared before any work
     settings = env_record(env_config)
     check_settings(
         f"the expert's mu_E ({config.expert})", expert.get("env", {}), f"the dataset ({config.data})", settings
     )
+    checkpoint = out / "checkpoint.json"
+    if config.resume and checkpoint.is_file():
+        recorded = read_json(checkpoint, "IRL checkpoint").get("env")
+        if isinstance(recorded, dict):
+            check_settings(f"the IRL run {checkpoint}", recorded, f"the dataset ({config.data})", settings)
+    data = load_transitions(dataset_dir)
     maps = list(config.maps or dict.fromkeys(expert.get("maps") or env_config.get("maps") or ["map1"]))
     console.print(
         f"mu_E = {np.round(mu_expert, 4).tolist()} (gamma {gamma}, {failure} failure); {len(data)} transitions; "
@@ -238,7 +245,16 @@ def run_irl(config: IRLRunConfig) -> Any:
             bar.update()
 
         estimator = MultiMapEstimator(pool, env_config, maps, gamma)
-        irl = MaxMarginIRL(learner, env, mu_expert, loop_config, run_dir=out, on_iteration=show, estimator=estimator)
+        irl = MaxMarginIRL(
+            learner,
+            env,
+            mu_expert,
+            loop_config,
+            run_dir=out,
+            on_iteration=show,
+            estimator=estimator,
+            env_settings=settings,
+        )
         try:
             result = irl.run(resume=config.resume)
         finally:
