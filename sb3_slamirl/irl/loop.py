@@ -353,7 +353,8 @@ class MaxMarginIRL:
 
     def _relearn_damaged_models(self) -> None:
         """Learn again every recorded iteration whose model is missing or damaged (a truncated copy, a disk
-        that filled): with its recorded weights and its seed, it is the model the iteration learnt."""
+        that filled), with its recorded weights and its seed: for a deterministic learner (the offline
+        tabular one, tested) the very model the iteration learnt."""
         assert self.run_dir is not None
         for record in self.history:
             if record.model_path is None or record.weights is None:
