@@ -22,6 +22,7 @@ import itertools
 import json
 import math
 from collections import deque
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -199,9 +200,14 @@ def _random_map(seed: int) -> MapSpec:
         xmax, ymax = float(rng.choice(_RANDOM_WIDTHS_M)), float(rng.choice(_RANDOM_DEPTHS_M))
         textures = list(rng.permutation(_TEXTURED))
         walls: list[Wall] = []
+        stretches: list[Wall] = []  # each stretch of one texture as one wall: where the start may face
 
         def stretch(
-            start: tuple[float, float], end: tuple[float, float], pool: list[str] = textures, walls: list[Wall] = walls
+            start: tuple[float, float],
+            end: tuple[float, float],
+            pool: list[str] = textures,
+            walls: list[Wall] = walls,
+            stretches: list[Wall] = stretches,
         ) -> None:
             # Mostly textured, each texture at most once while any remain, half of them as sparse posters
             # (the texture_density knob); some plain stretches.
@@ -210,6 +216,7 @@ def _random_map(seed: int) -> MapSpec:
             else:
                 texture, density = str(pool.pop()), float(rng.choice(_RANDOM_DENSITIES))
             walls.extend(_tiles(start, end, texture, density, float(rng.choice(_RANDOM_OFFSETS_M))))
+            stretches.append(_w(*start, *end, texture, density))
 
         corners = [(0.0, 0.0), (xmax, 0.0), (xmax, ymax), (0.0, ymax)]
         for (x0, y0), (x1, y1) in zip(corners, corners[1:] + corners[:1]):
@@ -237,7 +244,9 @@ def _random_map(seed: int) -> MapSpec:
             floor_patches=patches,
             tiled=True,
         )
-        start = _start_facing_texture(spec, rng)
+        # The start faces the middle of a whole textured stretch, not of one of its tiles: the tiles
+        # cover the stretches' segments, so the occupancy is the same.
+        start = _start_facing_texture(replace(spec, walls=stretches, occupancy=spec.occupancy), rng)
         if start is not None:
             break
     spec.starts["S"] = start
