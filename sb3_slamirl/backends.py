@@ -153,9 +153,15 @@ def _limit_threads() -> None:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     import cv2
     import torch
+    from threadpoolctl import threadpool_limits
 
     cv2.setNumThreads(1)
     torch.set_num_threads(1)
+    # The variable above comes too late for the BLAS libraries that numpy, scipy and torch loaded when
+    # this process imported the job's module: each kept a thread per core, and the tracker's epipolar
+    # search (an (N, 3) @ (3, M) product) woke them in every worker, so two workers ran four BLAS
+    # threads on two cores (issue 15). Their thread count is set here instead, for the process's life.
+    threadpool_limits(1)
 
 
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
