@@ -290,6 +290,36 @@ def test_oracle_leaves_the_env_as_it_found_it() -> None:
     env.close()
 
 
+def test_the_oracle_reusing_its_simulated_steps_drives_exactly_as_one_simulating_afresh() -> None:
+    from sb3_slamirl.navigation.planners import OraclePlanner
+
+    runs = {}
+    for reuse in (False, True):
+        env = ActiveSlamEnv(map_spec=_plain_corner(), actuation_noise=0.05)
+        obs, info = env.reset(seed=1)
+        oracle = OraclePlanner(
+            env.map_spec, (2.0, 5.0), ActionTable.from_env(env), env.step_length, env, max_simulations=6, reuse=reuse
+        )
+        oracle.plan(info["pose_gt"])
+        trace = []
+        for _ in range(3):
+            decision = oracle.act(obs, info["pose_gt"])
+            obs, reward, terminated, truncated, info = oracle.step(decision.action)
+            trace.append((decision, obs.tobytes(), reward, terminated, truncated, info, oracle.n_simulations))
+            if terminated:
+                break
+        runs[reuse] = trace, oracle.n_reused, env.snapshot()
+        env.close()
+    (fresh, fresh_reused, fresh_end), (kept, n_reused, kept_end) = runs[False], runs[True]
+    assert fresh_reused == 0 and n_reused > 0  # the chosen motion at least was not rendered twice
+    assert len(fresh) == len(kept) >= 2
+    for a, b in zip(fresh, kept):
+        assert a[0] == b[0] and a[1:5] == b[1:5] and a[6] == b[6]
+        assert a[5].keys() == b[5].keys() and all(np.array_equal(a[5][k], b[5][k]) for k in a[5])
+    assert np.array_equal(fresh_end["pose"], kept_end["pose"]) and fresh_end["rng"] == kept_end["rng"]
+    assert np.array_equal(fresh_end["tracker"]["points"].xyz, kept_end["tracker"]["points"].xyz)
+
+
 def test_a_users_own_map_runs_through_navigate_and_the_certification(tmp_path) -> None:
     from sb3_slamirl.io import read_json
     from sb3_slamirl.navigation.certify import certify

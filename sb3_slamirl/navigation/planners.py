@@ -12,8 +12,9 @@ true pose and simulates candidate motions on snapshots of the env, tracker inclu
 
 from __future__ import annotations
 
+import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
@@ -363,6 +364,15 @@ class SnapshotEnv(Protocol):
         ...
 
 
+@dataclass
+class _Outcome:
+    """A simulated step: the env's snapshot after it, what ``step`` returned, and the simulated steps from there."""
+
+    after: dict[str, Any] | None
+    result: tuple[Any, float, bool, bool, dict[str, Any]]
+    children: dict[int, _Outcome] = field(default_factory=dict)
+
+
 class OraclePlanner(RegularPlanner):
     """The upper bound of Table 3: path following that sees the future.
 
@@ -374,6 +384,12 @@ class OraclePlanner(RegularPlanner):
     the goal sooner). Where no such sequence exists within ``max_simulations`` simulated steps it
     takes the candidate that stayed tracked longest. Like the SLAM-safe planner it penalises
     repeating a move from a pose it already left, so it does not shuttle in front of a corner.
+
+    A step is deterministic given the env's snapshot, so the search keeps each simulated step's outcome
+    (the snapshot after it and what ``step`` returned) while it can still be met again: :meth:`step` then
+    takes the chosen motion by restoring its simulated outcome instead of rendering and tracking it a
+    second time, and the next decision starts from the continuations already simulated beyond it.
+    Decisions, budgets and ``n_simulations`` are those of simulating every step afresh (``reuse=False``).
 
     :param map_spec: the floor plan.
     :param goal: goal position ``(x, y)``.
@@ -388,6 +404,8 @@ class OraclePlanner(RegularPlanner):
     :param goal_radius: a simulated step this close to the goal ends the search, metres.
     :param waypoint_spacing: distance between waypoints on the path, metres.
     :param heading_weight: see :class:`WaypointFollower`.
+    :param reuse: keep simulated outcomes for :meth:`step` and the next decision (same results, fewer steps
+        rendered and tracked); False simulates every step afresh.
     """
 
     name = "oracle"
@@ -407,6 +425,7 @@ class OraclePlanner(RegularPlanner):
         goal_radius: float = 0.5,
         waypoint_spacing: float = 0.5,
         heading_weight: float = 0.5,
+        reuse: bool = True,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
         for label, value in (("depth", depth), ("breadth", breadth), ("max_simulations", max_simulations)):
@@ -420,7 +439,12 @@ class OraclePlanner(RegularPlanner):
         self.distinct_turn_deg = float(distinct_turn_deg)
         self.goal_radius = float(goal_radius)
         self.n_simulations = 0  # simulated steps over the whole run
+        self.n_reused = 0  # of them, and of the steps taken, those restored from an outcome kept instead of run
+        self.reuse = bool(reuse)
         self._budget = 0
+        # Outcomes of the motions simulated from the env's state at the last decision, and that state's key.
+        self._tree: dict[int, _Outcome] = {}
+        self._tree_key: Any = None
 
     def _candidates(self, costs: np.ndarray) -> list[int]:
         """Up to ``breadth`` distinct, wall-free actions, lowest path cost first."""
@@ -438,28 +462,34 @@ class OraclePlanner(RegularPlanner):
                 chosen.append(int(action))
         return chosen
 
-    def _best_first(self, costs: np.ndarray, depth: int) -> tuple[int | None, int]:
+    def _best_first(
+        self, costs: np.ndarray, depth: int, tree: dict[int, _Outcome], node: dict[str, Any] | None = None
+    ) -> tuple[int | None, int]:
         """The first candidate from the env's current state, by ``costs``, whose best continuation keeps the
         tracker OK for ``depth`` steps, else the one that kept it longest, and how many steps that was.
 
-        Every simulated step is undone: the env and the follower's progress are left as found.
+        Every simulated step is undone: the env and the follower's progress are left as found. ``tree``
+        holds the outcomes of the steps already simulated from this state (new ones are added to it);
+        ``node`` is this state's snapshot when the caller has one.
         """
         assert self.follower is not None
-        node, progress = self.env.snapshot(), self.follower.progress
+        node, progress = node if node is not None else self.env.snapshot(), self.follower.progress
         chosen, chosen_steps = None, 0
         for action in self._candidates(costs):
             if self._budget <= 0:
                 break
             self._budget -= 1
             self.n_simulations += 1
-            _, _, terminated, _, info = self.env.step(action)
+            outcome = self._simulate(action, tree)
+            _, _, terminated, _, info = outcome.result
             steps = 0
             if not terminated and info["tracker_state"] == "OK" and info["n_inliers"] >= self.min_inliers:
                 reached = math.dist(info["pose_gt"][:2], self.goal) <= self.goal_radius
                 if reached or depth == 1:
                     steps = depth
                 else:
-                    steps = 1 + self._best_first(self.follower.costs(info["pose_gt"]), depth - 1)[1]
+                    costs_next = self.follower.costs(info["pose_gt"])
+                    steps = 1 + self._best_first(costs_next, depth - 1, outcome.children, outcome.after)[1]
             self.env.restore(node)
             self.follower.progress = progress
             if chosen is None or steps > chosen_steps:
@@ -467,6 +497,50 @@ class OraclePlanner(RegularPlanner):
             if steps == depth:
                 break
         return chosen, chosen_steps
+
+    def _simulate(self, action: int, tree: dict[int, _Outcome]) -> _Outcome:
+        """Take ``action`` from the env's state, restoring its outcome from ``tree`` where it was simulated before.
+
+        :return: the outcome, kept in ``tree`` (without reuse: not kept, and without a snapshot).
+        """
+        if action in tree:
+            self.n_reused += 1
+            self.env.restore(tree[action].after)
+            return tree[action]
+        result = self.env.step(action)
+        if not self.reuse:
+            return _Outcome(None, result)
+        # A copy: the env's later steps must not reach into a result kept for later.
+        tree[action] = _Outcome(self.env.snapshot(), copy.deepcopy(result))
+        return tree[action]
+
+    def _state_key(self) -> Any:
+        """What tells the env's states apart between decisions: its pose, counters and random state."""
+        env: Any = self.env
+        pose = getattr(env, "_pose", None)
+        rng = getattr(getattr(env, "np_random", None), "bit_generator", None)
+        if pose is None or rng is None:
+            return object()  # an env of another kind: never equal, so nothing is reused across decisions
+        counters = (getattr(env, "_frame_index", None), getattr(env, "_step_index", None))
+        return np.asarray(pose).tobytes(), counters, repr(rng.state)
+
+    def step(self, action: int) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        """Take the action :meth:`act` chose: the env's ``step(action)``, restored from its simulated outcome
+        when the last decision simulated it from the env's present state and nothing records the run.
+
+        :param action: the decision's action.
+        :return: what ``env.step(action)`` returns.
+        """
+        tree, key = self._tree, self._tree_key
+        self._tree, self._tree_key = {}, None
+        outcome = tree.get(action) if self.reuse and key is not None and key == self._state_key() else None
+        if outcome is None or outcome.after is None or getattr(self.env, "recorder", None) is not None:
+            return self.env.step(action)
+        self.n_reused += 1
+        self.env.restore(outcome.after)
+        # The next decision starts here: keep what was simulated beyond this step.
+        self._tree, self._tree_key = outcome.children, self._state_key()
+        return outcome.result
 
     def act(self, observation: np.ndarray, pose: np.ndarray) -> Decision:
         """The first path-aligned action whose simulated future keeps the tracker OK.
@@ -484,10 +558,13 @@ class OraclePlanner(RegularPlanner):
         recorder = getattr(self.env, "recorder", None)
         self.env.recorder = None  # simulated steps are not part of the run's recording
         self._budget = self.max_simulations
+        key = self._state_key()
+        tree = self._tree if self.reuse and key == self._tree_key else {}
         try:
-            chosen, chosen_steps = self._best_first(costs + self._repeat_penalty(pose), self.depth)
+            chosen, chosen_steps = self._best_first(costs + self._repeat_penalty(pose), self.depth, tree)
         finally:
             self.env.recorder = recorder
+        self._tree, self._tree_key = tree, key
         action = preferred if chosen is None else chosen
         if chosen_steps == self.depth:
             reason = "follow path" if action == preferred else "the path-following motion loses the tracker ahead"

@@ -245,7 +245,9 @@ def navigate(
                     n_replans_logged = nav.n_replans
                 recorder.log_decision(steps + 1, belief[:2], decision.safe, decision.reason, decision.q_value)
             n_unsafe += int(not decision.safe)
-            obs, _, terminated, _, info = env.step(decision.action)
+            # The oracle takes its action from the outcome it simulated, where it has one: the same step.
+            step = nav.step if isinstance(nav, OraclePlanner) else env.step
+            obs, _, terminated, _, info = step(decision.action)
             steps += 1
             truth = np.asarray(info["pose_gt"], dtype=float)
             if planner == "oracle":
