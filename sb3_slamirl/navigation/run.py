@@ -128,6 +128,7 @@ def navigate(
     record: str | Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
     start_jitter: tuple[float, float] = START_JITTER,
+    oracle_reuse: bool = True,
 ) -> NavigationResult:
     """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
 
@@ -151,6 +152,8 @@ def navigate(
     :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``); they
         override the collection's settings.
     :param start_jitter: ``(metres, degrees)`` of the start's seeded jitter; ``(0, 0)`` starts exactly at ``start``.
+    :param oracle_reuse: the oracle takes its steps from the outcomes it simulated (the same run, faster);
+        False simulates every step afresh (``scripts/bench_oracle.py --reuse-check`` compares the two).
     :raises ValueError: an unknown planner, pose source, map, start or goal.
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
@@ -193,7 +196,9 @@ def navigate(
         if planner == "regular":
             nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length)
         elif planner == "oracle":
-            nav = OraclePlanner(spec, goal_xy, actions, step_length, unwrapped, goal_radius=goal_radius)
+            nav = OraclePlanner(
+                spec, goal_xy, actions, step_length, unwrapped, goal_radius=goal_radius, reuse=oracle_reuse
+            )
         else:
             # The model's own states: its ΔFOV bins may be fitted to its data, or its state richer than Table 1.
             discretizer = getattr(model, "discretizer", None) or unwrapped.tabular_discretizer
