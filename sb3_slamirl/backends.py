@@ -135,8 +135,68 @@ def use_backend(settings: BackendSettings, workers: int = 1) -> Iterator[None]:
             _ray().shutdown()
 
 
+_KEPT: dict[int, ProcessBackend] = {}
+"""Worker processes kept for the pools of a :func:`keep_workers` block, by their number."""
+_KEEPING = False
+
+
+@contextlib.contextmanager
+def keep_workers() -> Iterator[None]:
+    """Inside the block, the process backend's pools of one size run on the same worker processes.
+
+    A stage's pool otherwise starts its workers (each imports torch and the package, seconds under
+    load), builds its envs in them and stops them at its end; ``slamirl reproduce`` runs five stages in
+    a row, and the workers' env and model caches carry over from one stage to the next. Every job is
+    seeded and every env reset with its seed, so results do not depend on which process ran them.
+    A pool closed by an error (``abort``) stops the kept workers; the next pool starts new ones.
+    """
+    global _KEEPING
+    previous, _KEEPING = _KEEPING, True
+    try:
+        yield
+    finally:
+        _KEEPING = previous
+        if not previous:
+            for backend in _KEPT.values():
+                backend.close()
+            _KEPT.clear()
+
+
+class _KeptBackend:
+    """A pool's handle on kept workers: their ``map`` and ``stream``; closing leaves them running."""
+
+    remote = True
+
+    def __init__(self, backend: ProcessBackend) -> None:
+        self._backend = backend
+        self.workers = backend.workers
+
+    def map(
+        self, fn: Callable[..., Any], jobs: Sequence[tuple], on_result: Callable[[int, Any], None] | None = None
+    ) -> list[Any]:
+        """See :meth:`Backend.map`."""
+        return self._backend.map(fn, jobs, on_result)
+
+    def stream(
+        self,
+        fn: Callable[..., Any],
+        jobs: Iterator[tuple],
+        wanted: Callable[[int], bool],
+        on_result: Callable[[Any], None],
+    ) -> None:
+        """See :meth:`Backend.stream`."""
+        self._backend.stream(fn, jobs, wanted, on_result)
+
+    def close(self, abort: bool = False) -> None:
+        """Nothing, unless ``abort``: then the kept workers stop, running jobs too."""
+        if abort:
+            self._backend.close(abort=True)
+            if _KEPT.get(self.workers) is self._backend:
+                del _KEPT[self.workers]
+
+
 def make_backend(settings: BackendSettings, workers: int) -> Backend:
-    """A backend of ``workers`` workers as ``settings`` say.
+    """A backend of ``workers`` workers as ``settings`` say (inside :func:`keep_workers`, kept processes).
 
     :raises InvalidSettingError: ``workers`` below 1, or bad settings.
     """
@@ -145,6 +205,13 @@ def make_backend(settings: BackendSettings, workers: int) -> Backend:
     settings.validate()
     if settings.name == "ray":
         return RayBackend(workers, settings)
+    if _KEEPING and workers > 1:
+        kept = _KEPT.get(workers)
+        if kept is None or not kept.usable:
+            if kept is not None:
+                kept.close(abort=True)
+            kept = _KEPT[workers] = ProcessBackend(workers)
+        return _KeptBackend(kept)
     return ProcessBackend(workers)
 
 
@@ -208,6 +275,11 @@ class ProcessBackend:
             self._pool = futures.ProcessPoolExecutor(
                 workers, mp_context=context, initializer=_init_worker, initargs=(os.getpid(),)
             )
+
+    @property
+    def usable(self) -> bool:
+        """Whether jobs can still be submitted: not closed, and no worker died (which breaks the executor)."""
+        return self._pool is not None and not getattr(self._pool, "_broken", False)
 
     def close(self, abort: bool = False) -> None:
         """Stop the worker processes.

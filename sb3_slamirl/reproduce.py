@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from sb3_slamirl.artifacts import LEARNT_PLANNERS, RICH_MODEL, load_model, load_threshold
+from sb3_slamirl.backends import keep_workers
 from sb3_slamirl.data import load_transitions
 from sb3_slamirl.data.collect import CollectConfig, collect
 from sb3_slamirl.envs import PAPER_MAPS, make_map
@@ -377,11 +378,13 @@ class Reproduction:
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(self.out / "profile.json", asdict(self.profile))
         self._load_compute_seconds()
-        self.collect()
-        self.expert()
-        self.irl()
-        self.evaluate()
-        nav = self.navigate()
+        # One set of worker processes for every stage, not one started and stopped per stage.
+        with keep_workers():
+            self.collect()
+            self.expert()
+            self.irl()
+            self.evaluate()
+            nav = self.navigate()
         self.timings["total"] = time.perf_counter() - start
         return nav
 

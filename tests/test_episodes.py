@@ -1,6 +1,9 @@
+import multiprocessing
+
 import numpy as np
 import pytest
 
+from sb3_slamirl.backends import keep_workers
 from sb3_slamirl.envs import ActiveSlamEnv, make_env
 from sb3_slamirl.episodes import EpisodePool, portable, spread
 from sb3_slamirl.irl import pool_expectations
@@ -33,3 +36,30 @@ def test_two_workers_give_the_episodes_of_one_process():
         np.testing.assert_array_equal(a.lengths, b.lengths)
         np.testing.assert_allclose(a.episode_mus, b.episode_mus)
     assert portable(model)[0] == portable(model)[0], "equal models must share a cache key"
+
+
+def test_pools_inside_keep_workers_run_on_the_same_processes_and_give_the_same_episodes():
+    env = ActiveSlamEnv("map1", **CONFIG)
+    model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
+    env.close()
+    episodes = spread(["map1", "map2"], 2, seed=5)
+    with EpisodePool(1, env_factory=make_env) as pool:
+        local = pool_expectations(pool, model, CONFIG, episodes, gamma=0.9)
+    before = {p.pid for p in multiprocessing.active_children()}
+    with keep_workers():
+        runs = []
+        for _ in range(2):  # the second pool's episodes run on envs the first pool's episodes used
+            with EpisodePool(2, env_factory=make_env) as pool:
+                runs.append(pool_expectations(pool, model, CONFIG, episodes, gamma=0.9))
+            runs.append({p.pid for p in multiprocessing.active_children()} - before)
+        assert runs[1] and runs[1] == runs[3], "the second pool started processes of its own"
+        with pytest.raises(RuntimeError, match="a stage failed"), EpisodePool(2, env_factory=make_env):
+            raise RuntimeError("a stage failed")
+        assert not {p.pid for p in multiprocessing.active_children()} - before, "an aborted pool left its workers"
+        with EpisodePool(2, env_factory=make_env) as pool:  # new workers after the abort
+            runs.append(pool_expectations(pool, model, CONFIG, episodes, gamma=0.9))
+    assert not {p.pid for p in multiprocessing.active_children()} - before, "the block left its workers running"
+    for parallel in (runs[0], runs[2], runs[4]):
+        for a, b in zip(local, parallel):
+            np.testing.assert_array_equal(a.lengths, b.lengths)
+            np.testing.assert_array_equal(a.episode_mus, b.episode_mus)
