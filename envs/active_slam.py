@@ -210,6 +210,7 @@ class ActiveSlamEnv(gym.Env):
         self._result = TrackingResult(TrackingState.NOT_INITIALIZED, None)
         self._frame_index = 0
         self._step_index = 0
+        self._rendered: tuple[bytes, MapSpec] | None = None  # the pose and map self._frame was rendered at
 
     @property
     def map_spec(self) -> MapSpec:
@@ -234,6 +235,7 @@ class ActiveSlamEnv(gym.Env):
         :raises TrackerInitError: when the tracker cannot initialise within ``init_max_frames`` frames.
         """
         super().reset(seed=seed)
+        self._rendered = None
         new_maps = self.map_name == "random" and self.map_seed is None
         # A random pose or map may face too little texture to initialise: draw another, a few times.
         attempts = 5 if new_maps or self.start == "random" or any(self.start_jitter) else 1
@@ -337,6 +339,7 @@ class ActiveSlamEnv(gym.Env):
             setattr(self, name, copy.copy(snapshot[key]))
         self.np_random.bit_generator.state = snapshot["rng"]
         self.tracker.restore(snapshot["tracker"])
+        self._rendered = None
 
     def render(self) -> np.ndarray | None:
         """The last camera frame (``rgb_array``), or None without a render mode."""
@@ -405,7 +408,12 @@ class ActiveSlamEnv(gym.Env):
 
     def _track_frame(self) -> None:
         x, y, yaw = self._pose
-        self._frame = self.world.render(x, y, yaw)
+        # A motion a wall stops at once renders every frame at the same pose: TinyRenderer is deterministic,
+        # so the image already rendered there is the one it would render again (the tracker still sees each).
+        rendered = (self._pose.tobytes(), self.map_spec)
+        if self._rendered is None or rendered[0] != self._rendered[0] or rendered[1] is not self._rendered[1]:
+            self._frame = self.world.render(x, y, yaw)
+            self._rendered = rendered
         self._result = self.tracker.track(self._frame)
         if self.recorder is not None:
             self.recorder.log_frame(

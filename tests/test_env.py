@@ -99,6 +99,29 @@ def test_a_wall_stops_the_robot_short():
     env.close()
 
 
+def test_a_motion_stopped_at_once_renders_its_pose_once_and_tracks_every_frame():
+    # Backing into map1's north wall (y = 8), the camera facing the room.
+    spec = make_map("map1")
+    spec.starts["S"] = (6.0, 6.5, -np.pi / 2)
+    env = ActiveSlamEnv(map_spec=spec, render_mode="rgb_array", **SMALL)
+    env.reset(seed=0)
+    renders = []
+    render = env.world.render
+    env.world.render = lambda *pose: renders.append(pose) or render(*pose)
+    for _ in range(3):  # up to the wall
+        _, _, terminated, _, info = env.step(encode_action(-1, 0.0))
+        if info["collision"] or terminated:
+            break
+    assert info["collision"] and not terminated
+    renders.clear()
+    frames = env.tracker._frame_index
+    _, _, _, _, info = env.step(encode_action(-1, 0.0))  # into the wall: no motion at all
+    assert info["collision"] and info["distance_m"] == 0.0
+    assert len(renders) <= 1 and env.tracker._frame_index == frames + env.frames_per_step
+    np.testing.assert_array_equal(env.render(), render(*info["pose_gt"]))
+    env.close()
+
+
 @pytest.mark.parametrize(
     "kwargs,match",
     [
