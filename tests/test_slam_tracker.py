@@ -138,3 +138,39 @@ def test_frame_size_change_raises_value_error() -> None:
 def test_bad_camera_matrix_raises_value_error(K: np.ndarray) -> None:
     with pytest.raises(ValueError, match="camera_matrix"):
         MonocularTracker(K)
+
+
+def _window_pairs_reference(query_uv, kp_uv, radius):
+    """window_pairs as a plain loop: rows of cells below, at and above each query, queries in turn,
+    keypoints by cell then index, kept within ``radius`` in x and in y."""
+    cell = max(radius, 1.0)
+    kc = np.floor(kp_uv / cell).astype(int)
+    origin = kc.min(axis=0)
+    kc -= origin
+    qc = np.floor(query_uv / cell).astype(int) - origin
+    ncols = kc[:, 0].max() + 1
+    by_cell = sorted(range(len(kp_uv)), key=lambda k: (kc[k, 1] * ncols + kc[k, 0], k))
+    pairs = []
+    for dy in (-1, 0, 1):
+        for q in range(len(query_uv)):
+            for k in by_cell:
+                same_row = kc[k, 1] == qc[q, 1] + dy and abs(kc[k, 0] - qc[q, 0]) <= 1
+                near = abs(query_uv[q, 0] - kp_uv[k, 0]) <= radius and abs(query_uv[q, 1] - kp_uv[k, 1]) <= radius
+                if same_row and near:
+                    pairs.append((q, k))
+    return pairs
+
+
+@pytest.mark.parametrize("radius", [0.5, 3.2, 16.0, 48.0])
+def test_window_pairs_are_every_pair_within_the_window_in_their_order(radius):
+    from sb3_slamirl.slam.matching import window_pairs
+
+    rng = np.random.default_rng(int(radius * 10))
+    kp = rng.uniform(-5, 120, size=(60, 2))
+    query = np.concatenate([rng.uniform(-10, 130, size=(30, 2)), kp[:10] + radius])  # some exactly at the edge
+    kp[:5] = np.floor(kp[:5] / max(radius, 1.0)) * max(radius, 1.0)  # on cell boundaries
+    qi, ki = window_pairs(query, kp, radius)
+    assert list(zip(qi.tolist(), ki.tolist())) == _window_pairs_reference(query, kp, radius)
+    assert qi.dtype == ki.dtype == np.int64
+    empty = window_pairs(query[:0], kp, radius)
+    assert len(empty[0]) == len(empty[1]) == 0

@@ -44,11 +44,14 @@ def window_pairs(query_uv: np.ndarray, kp_uv: np.ndarray, radius: float) -> tupl
     order = np.argsort(keys, kind="stable")
     sorted_keys = keys[order]
     qc = np.floor(query_uv / cell).astype(np.int64) - origin
+    c0 = np.maximum(qc[:, 0] - 1, 0)
+    c1 = np.minimum(qc[:, 0] + 1, ncols - 1)
+    queries = np.arange(len(query_uv))
+    qx, qy = np.ascontiguousarray(query_uv[:, 0]), np.ascontiguousarray(query_uv[:, 1])
+    kx, ky = np.ascontiguousarray(kp_uv[:, 0]), np.ascontiguousarray(kp_uv[:, 1])
     q_all, k_all = [], []
     for dy in (-1, 0, 1):
         row = qc[:, 1] + dy
-        c0 = np.maximum(qc[:, 0] - 1, 0)
-        c1 = np.minimum(qc[:, 0] + 1, ncols - 1)
         valid = (row >= 0) & (row < nrows) & (c1 >= c0)
         lo = np.searchsorted(sorted_keys, row * ncols + c0, side="left")
         hi = np.searchsorted(sorted_keys, row * ncols + c1, side="right")
@@ -56,18 +59,16 @@ def window_pairs(query_uv: np.ndarray, kp_uv: np.ndarray, radius: float) -> tupl
         total = int(counts.sum())
         if total == 0:
             continue
-        qi = np.repeat(np.arange(len(query_uv)), counts)
+        qi = np.repeat(queries, counts)
         starts = np.cumsum(counts) - counts
-        pos = np.arange(total) - np.repeat(starts, counts) + np.repeat(lo, counts)
-        q_all.append(qi)
-        k_all.append(order[pos])
+        ki = order[np.arange(total) + np.repeat(lo - starts, counts)]
+        # the window test per row of cells, before concatenating: fewer and smaller arrays, the same pairs
+        keep = (np.abs(qx[qi] - kx[ki]) <= radius) & (np.abs(qy[qi] - ky[ki]) <= radius)
+        q_all.append(qi[keep])
+        k_all.append(ki[keep])
     if not q_all:
         return empty, empty
-    qi = np.concatenate(q_all)
-    ki = np.concatenate(k_all)
-    d = np.abs(query_uv[qi] - kp_uv[ki])
-    keep = (d[:, 0] <= radius) & (d[:, 1] <= radius)
-    return qi[keep], ki[keep]
+    return np.concatenate(q_all), np.concatenate(k_all)
 
 
 def select_matches(
