@@ -1,4 +1,5 @@
 import multiprocessing
+import time
 
 import numpy as np
 import pytest
@@ -38,6 +39,15 @@ def test_two_workers_give_the_episodes_of_one_process():
     assert portable(model)[0] == portable(model)[0], "equal models must share a cache key"
 
 
+def _children_left(before: set[int], seconds: float = 30.0) -> set[int]:
+    """This process's child processes not in ``before``, once they are gone or ``seconds`` have passed
+    (a loaded machine takes a while to reap a terminated worker)."""
+    deadline = time.monotonic() + seconds
+    while (left := {p.pid for p in multiprocessing.active_children()} - before) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    return left
+
+
 def test_pools_inside_keep_workers_run_on_the_same_processes_and_give_the_same_episodes():
     env = ActiveSlamEnv("map1", **CONFIG)
     model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
@@ -55,10 +65,10 @@ def test_pools_inside_keep_workers_run_on_the_same_processes_and_give_the_same_e
         assert runs[1] and runs[1] == runs[3], "the second pool started processes of its own"
         with pytest.raises(RuntimeError, match="a stage failed"), EpisodePool(2, env_factory=make_env):
             raise RuntimeError("a stage failed")
-        assert not {p.pid for p in multiprocessing.active_children()} - before, "an aborted pool left its workers"
+        assert not _children_left(before), "an aborted pool left its workers"
         with EpisodePool(2, env_factory=make_env) as pool:  # new workers after the abort
             runs.append(pool_expectations(pool, model, CONFIG, episodes, gamma=0.9))
-    assert not {p.pid for p in multiprocessing.active_children()} - before, "the block left its workers running"
+    assert not _children_left(before), "the block left its workers running"
     for parallel in (runs[0], runs[2], runs[4]):
         for a, b in zip(local, parallel):
             np.testing.assert_array_equal(a.lengths, b.lengths)
