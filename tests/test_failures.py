@@ -306,7 +306,12 @@ def _recording(out: Path, *argv: str) -> tuple[subprocess.Popen, set[int]]:
     """Start ``slamirl collect --out out argv`` (2 workers) and wait until its workers record; the
     process and its children."""
     command = [sys.executable, "-m", "sb3_slamirl.commands", "collect", "--out", str(out), "--workers", "2"]
-    parent = subprocess.Popen([*command, "--maps", "map1", "--max-steps", "30", *SMALL, "--no-progress", *argv])
+    # SIGINT's default action, even where this runs as a background job (which ignores it, and a
+    # Python started ignoring SIGINT keeps ignoring it).
+    parent = subprocess.Popen(
+        [*command, "--maps", "map1", "--max-steps", "30", *SMALL, "--no-progress", *argv],
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )
     deadline = time.monotonic() + 120
     while not list((out / "chunks").glob("ep_*.npz")):
         if time.monotonic() > deadline or parent.poll() is not None:
