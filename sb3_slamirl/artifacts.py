@@ -66,7 +66,12 @@ def env_record(env_config: dict[str, Any]) -> dict[str, Any]:
 
 
 def check_settings(
-    left: str, a: dict[str, Any], right: str, b: dict[str, Any], keys: tuple[str, ...] | None = None
+    left: str,
+    a: dict[str, Any],
+    right: str,
+    b: dict[str, Any],
+    keys: tuple[str, ...] | None = None,
+    hint: str = "",
 ) -> None:
     """Refuse two artefacts whose recorded env settings differ, naming both sides.
 
@@ -77,11 +82,12 @@ def check_settings(
     :param right: what ``b`` describes.
     :param b: its recorded settings.
     :param keys: the settings compared (None: all).
+    :param hint: what to do about a mismatch, added to the message.
     :raises SettingsMismatchError: naming each differing setting with both values.
     """
     shared = [key for key in a if key in b and (keys is None or key in keys)]
     if any(a[key] != b[key] for key in shared):
-        raise settings_mismatch(left, {k: a[k] for k in shared}, right, {k: b[k] for k in shared})
+        raise settings_mismatch(left, {k: a[k] for k in shared}, right, {k: b[k] for k in shared}, hint)
 
 
 def model_settings(model_path: str | os.PathLike) -> tuple[Path, dict[str, Any]] | None:

@@ -32,11 +32,27 @@ class GentlePolicy(RandomPolicy):
         return np.asarray(ActiveSlamEnv.encode_action(direction, turn)), None
 
 
+def gentle_workload(n_episodes: int) -> tuple[GentlePolicy, list]:
+    """The benchmarks' policy and its seeded episodes, spread over map1–map4."""
+    probe = ActiveSlamEnv("map1", width=64, height=48)
+    policy = GentlePolicy(probe.observation_space, probe.action_space, seed=0)
+    probe.close()
+    return policy, spread(["map1", "map2", "map3", "map4"], n_episodes, seed=0)
+
+
+def timed_pass(pool: EpisodePool, policy: RandomPolicy, config: dict, episodes: list) -> tuple[float, list[int]]:
+    """Seconds to play ``episodes`` on ``pool``, and each episode's length."""
+    start = time.perf_counter()
+    parts = pool_expectations(pool, policy, config, episodes, gamma=0.9)
+    return time.perf_counter() - start, [int(p.lengths[0]) for p in parts]
+
+
 def timed(workers: int, policy: RandomPolicy, config: dict, episodes: list) -> tuple[float, list[int]]:
+    """:func:`timed_pass` on a new pool of ``workers``, its start-up and env construction included."""
     start = time.perf_counter()
     with EpisodePool(workers, env_factory=make_env) as pool:
-        parts = pool_expectations(pool, policy, config, episodes, gamma=0.9)
-    return time.perf_counter() - start, [int(p.lengths[0]) for p in parts]
+        _, lengths = timed_pass(pool, policy, config, episodes)
+    return time.perf_counter() - start, lengths
 
 
 def main() -> None:
@@ -48,10 +64,7 @@ def main() -> None:
     args = parser.parse_args()
 
     config = {"width": args.width, "height": args.height, "max_steps": args.max_steps}
-    probe = ActiveSlamEnv("map1", width=64, height=48)
-    policy = GentlePolicy(probe.observation_space, probe.action_space, seed=0)
-    probe.close()
-    episodes = spread(["map1", "map2", "map3", "map4"], args.episodes, seed=0)
+    policy, episodes = gentle_workload(args.episodes)
     one, lengths_one = timed(1, policy, config, episodes)
     two, lengths_two = timed(2, policy, config, episodes)
     if lengths_one != lengths_two:

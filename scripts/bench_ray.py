@@ -21,20 +21,13 @@ import contextlib
 import os
 import time
 
-from bench_episodes import GentlePolicy
+from bench_episodes import gentle_workload, timed_pass
 
 from sb3_slamirl.backends import BackendSettings, use_backend
-from sb3_slamirl.envs import ActiveSlamEnv, make_env
-from sb3_slamirl.episodes import EpisodePool, spread
-from sb3_slamirl.irl import pool_expectations
+from sb3_slamirl.envs import make_env
+from sb3_slamirl.episodes import EpisodePool
 
 POOLS = (("process", 1), ("process", 2), ("ray", 1), ("ray", 2))
-
-
-def timed_pass(pool: EpisodePool, policy: GentlePolicy, config: dict, episodes: list) -> tuple[float, list[int]]:
-    start = time.perf_counter()
-    parts = pool_expectations(pool, policy, config, episodes, gamma=0.9)
-    return time.perf_counter() - start, [int(p.lengths[0]) for p in parts]
 
 
 def main() -> None:
@@ -47,10 +40,7 @@ def main() -> None:
     args = parser.parse_args()
 
     config = {"width": args.width, "height": args.height, "max_steps": args.max_steps}
-    probe = ActiveSlamEnv("map1", width=64, height=48)
-    policy = GentlePolicy(probe.observation_space, probe.action_space, seed=0)
-    probe.close()
-    episodes = spread(["map1", "map2", "map3", "map4"], args.episodes, seed=0)
+    policy, episodes = gentle_workload(args.episodes)
     cold: dict[tuple[str, int], float] = {}
     warm: dict[tuple[str, int], list[float]] = {key: [] for key in POOLS}
     actors_up: dict[int, float] = {}

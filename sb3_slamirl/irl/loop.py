@@ -38,7 +38,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from sb3_slamirl.errors import settings_mismatch
+from sb3_slamirl.artifacts import check_settings
 from sb3_slamirl.io import atomic_path, read_json, remove_atomic_temporaries, write_json
 from sb3_slamirl.irl.expectations import FeatureExpectations, RandomPolicy, feature_expectations
 from sb3_slamirl.irl.learners import Learner, TrainedPolicy
@@ -391,18 +391,14 @@ class MaxMarginIRL:
         state = read_json(path, "IRL checkpoint")
         if state.get("config") != self._config_json():
             raise ValueError(f"{path} was written with other settings: {state.get('config')} (now {self.config})")
-        recorded = state.get("env")
-        if recorded is not None and self.env_settings is not None:
-            # As sb3_slamirl.artifacts.check_settings: a setting only one side records is not compared.
-            shared = [key for key in recorded if key in self.env_settings]
-            if any(recorded[key] != self.env_settings[key] for key in shared):
-                raise settings_mismatch(
-                    f"the IRL run {path}",
-                    {key: recorded[key] for key in shared},
-                    "this run's env",
-                    {key: self.env_settings[key] for key in shared},
-                    "resume it with the env settings it was run with, or start another run folder",
-                )
+        if self.env_settings is not None:
+            check_settings(
+                f"the IRL run {path}",
+                state.get("env") or {},
+                "this run's env",
+                self.env_settings,
+                hint="resume it with the env settings it was run with, or start another run folder",
+            )
         if not np.array_equal(np.asarray(state["mu_expert"]), self.mu_expert):
             raise ValueError(f"{path} was written for another mu_expert: {state['mu_expert']}")
         self.history = [IterationRecord(**record) for record in state["history"]]
