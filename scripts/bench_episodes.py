@@ -3,10 +3,12 @@
 Every stage after the collection (μ_E, IRL's μ estimates, Fig. 3, Table 3) runs its episodes this
 way, so this ratio is what ``--workers 2`` buys them. Both runs play the same episodes (same maps,
 seeds and policy) and the script checks that they give the same lengths. Worker start-up and env
-construction are included, as a stage pays them once. The target is 1.8× on 2 free cores; other
-load on the machine lowers it, so the load average is printed too.
+construction are included, as a stage pays them once; they cost a few seconds, so the default
+workload is one IRL iteration's μ estimate in the full profile (20 episodes of up to 60 steps), and
+a short one understates what 2 workers buy a stage (8 episodes of up to 20 steps: 1.56×). The
+target is 1.8× on 2 free cores; other load on the machine lowers it, so the load average is printed too.
 
-    python scripts/bench_episodes.py                  # 8 episodes of up to 20 steps at 320x240
+    python scripts/bench_episodes.py                  # 20 episodes of up to 60 steps at 320x240 (3 min idle)
     python scripts/bench_episodes.py --episodes 4 --max-steps 10
 """
 
@@ -57,8 +59,8 @@ def timed(workers: int, policy: RandomPolicy, config: dict, episodes: list) -> t
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--episodes", type=int, default=8, help="episodes per run")
-    parser.add_argument("--max-steps", type=int, default=20, help="step cap per episode")
+    parser.add_argument("--episodes", type=int, default=20, help="episodes per run")
+    parser.add_argument("--max-steps", type=int, default=60, help="step cap per episode")
     parser.add_argument("--width", type=int, default=320, help="image width")
     parser.add_argument("--height", type=int, default=240, help="image height")
     args = parser.parse_args()
