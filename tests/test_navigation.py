@@ -14,6 +14,7 @@ from sb3_slamirl.artifacts import threshold_from_transitions
 from sb3_slamirl.envs.active_slam import ActiveSlamEnv
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import TableOneDiscretizer
+from sb3_slamirl.errors import SettingsMismatchError
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import (
     UnreachableGoalError,
@@ -335,6 +336,16 @@ def test_a_users_own_map_runs_through_navigate_and_the_certification(tmp_path) -
     # A rerun reuses the finished runs instead of redoing them.
     stamp = (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns
     certify([str(path)], runs=2, planners=("regular",), out=tmp_path / "certify", workers=1)
+    assert (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns == stamp
+    # ... but never a run made with other settings or on another map: refused before any run, nothing rewritten.
+    with pytest.raises(SettingsMismatchError, match=r"actuation_noise 0\.05 vs 0\.1"):
+        certify([str(path)], runs=3, planners=("regular",), out=tmp_path / "certify", workers=1, actuation_noise=0.1)
+    moved = _plain_corner().to_dict()
+    moved["goals"]["G"] = [moved["goals"]["G"][0] - 0.5, moved["goals"]["G"][1]]
+    path.write_text(json.dumps(moved))
+    with pytest.raises(SettingsMismatchError, match="map_fingerprint"):
+        certify([str(path)], runs=2, planners=("regular",), out=tmp_path / "certify", workers=1)
+    assert not (tmp_path / "certify" / "runs" / "plain_corner_regular_seed2.json").exists()
     assert (tmp_path / "certify" / "runs" / "plain_corner_regular_seed0.json").stat().st_mtime_ns == stamp
     with pytest.raises(ValueError, match="unknown certification planners \\['irl'\\]"):
         certify([str(path)], planners=("irl",), out=tmp_path / "other")

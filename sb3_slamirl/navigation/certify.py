@@ -7,11 +7,13 @@ Each run starts from the map's start jittered by its seed (:data:`~sb3_slamirl.n
 and drives with actuation noise, so N runs are N situations.
 
 Every run's result is written to ``OUT/runs/`` as it finishes, so an interrupted certification
-resumes where it stopped; the table goes to ``OUT/certification.md`` and ``OUT/certification.json``.
+resumes where it stopped; a finished run of another map (by its fingerprint) or with other settings
+is refused, not reused. The table goes to ``OUT/certification.md`` and ``OUT/certification.json``.
 """
 
 from __future__ import annotations
 
+import inspect
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -20,6 +22,7 @@ import numpy as np
 from scipy.stats import binomtest
 
 from sb3_slamirl.envs import PAPER_MAPS
+from sb3_slamirl.errors import SettingsMismatchError, settings_mismatch
 from sb3_slamirl.io import atomic_path, read_json, readable, write_json
 
 CERTIFY_PLANNERS = ("oracle", "regular")
@@ -85,6 +88,46 @@ def certification_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _run_settings(env_kwargs: dict[str, Any] | None, actuation_noise: float) -> dict[str, Any]:
+    """The settings every run of this certification records (``NavigationResult.settings``, less its step cap),
+    built as :func:`~sb3_slamirl.navigation.run.navigate` builds its env: the env's defaults, then
+    the default collection's camera settings, then ``env_kwargs``."""
+    from sb3_slamirl.envs.active_slam import ActiveSlamEnv
+    from sb3_slamirl.navigation.run import CAMERA_SETTINGS, collection_env_settings, default_run_settings
+
+    defaults = {k: p.default for k, p in inspect.signature(ActiveSlamEnv).parameters.items() if k in CAMERA_SETTINGS}
+    given = dict(env_kwargs or {})
+    camera = {**defaults, **collection_env_settings(None), **{k: v for k, v in given.items() if k in CAMERA_SETTINGS}}
+    settings = {**default_run_settings(**camera), "actuation_noise": float(actuation_noise)}
+    if "start_jitter" in given:
+        settings["start_jitter"] = [float(v) for v in given["start_jitter"]]
+    return settings
+
+
+def _check_reusable(path: Path, fingerprint: str, settings: dict[str, Any]) -> None:
+    """Refuse to resume over a run made on another map or with other settings: its result is not this run's.
+
+    :raises SettingsMismatchError: naming what differs, before any run starts.
+    """
+    result = read_json(path, "navigation result")
+    hint = f"certify into another --out, or delete {path.parent} to run them all again"
+    if "settings" not in result or "map_fingerprint" not in result:
+        raise SettingsMismatchError(
+            f"the finished run {path} records no map fingerprint or settings (an older version wrote it), "
+            f"so it cannot be checked against this certification; {hint}"
+        )
+    recorded = {"map_fingerprint": result.get("map_fingerprint"), **result.get("settings", {})}
+    wanted = {"map_fingerprint": fingerprint, **settings}
+    if any(recorded.get(k) != v for k, v in wanted.items()):
+        raise settings_mismatch(
+            f"the finished run {path}",
+            {k: recorded.get(k) for k in wanted},
+            "this certification",
+            wanted,
+            hint=hint,
+        )
+
+
 def certify(
     maps: list[str] | tuple[str, ...] = PAPER_MAPS,
     runs: int = 10,
@@ -107,6 +150,8 @@ def certify(
     :param actuation_noise: the env's actuation noise σ.
     :return: the rows of :func:`success_table`.
     :raises ValueError: an unknown map or planner, a bad count, before any run starts.
+    :raises SettingsMismatchError: ``out`` holds a finished run of another map (by its fingerprint) or with
+        other settings, before any run starts.
     """
     from tqdm import tqdm
 
@@ -123,15 +168,18 @@ def certify(
         raise ValueError(f"unknown certification planners {unknown}; valid choices: {list(CERTIFY_PLANNERS)}")
     if not maps:
         raise ValueError("no maps to certify")
-    names = [load_map_spec(m).name for m in maps]  # every map is checked before any run starts
+    specs = [load_map_spec(m) for m in maps]  # every map is checked before any run starts
+    expected = _run_settings(env_kwargs, actuation_noise)
     out = Path(out)
     jobs, paths = [], []
-    for source, name in zip(maps, names):
+    for source, spec in zip(maps, specs):
         for planner in planners:
             for s in range(seed, seed + runs):
-                path = out / "runs" / f"{name}_{planner}_seed{s}.json"
+                path = out / "runs" / f"{spec.name}_{planner}_seed{s}.json"
                 paths.append(path)
-                if not readable(path):
+                if readable(path):
+                    _check_reusable(path, spec.fingerprint(), expected)
+                else:
                     options = {"env_kwargs": dict(env_kwargs or {}), "actuation_noise": float(actuation_noise)}
                     jobs.append((str(path), str(source), planner, s, None, options))
     bar = tqdm(total=len(paths), initial=len(paths) - len(jobs), desc="certify", unit="run")
