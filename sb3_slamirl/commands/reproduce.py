@@ -22,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile",
         choices=tuple(PROFILES),
         default="full",
-        help="quick: minutes, 240 transitions; full: about 1.5 h on 2 cores, 4,000 transitions; "
+        help="quick: minutes, 240 transitions; full: about 30 min on 2 idle cores, 4,000 transitions; "
         "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")
