@@ -122,6 +122,7 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
         ("navigate: infinite radius", ["navigate", "--goal-radius", "inf", "--json", "OUT/r.json"]),
         ("navigate: negative radius", ["navigate", "--goal-radius", "-1", "--json", "OUT/r.json"]),
         ("navigate: zero steps", ["navigate", "--max-steps", "0", "--json", "OUT/r.json"]),
+        ("navigate: arrival beyond success", ["navigate", "--arrival-radius", "0.8", "--json", "OUT/r.json"]),
         ("navigate: json is a folder", ["navigate", "--json", "OUT"]),
         ("navigate: unknown planner", ["navigate", "--planner", "teleport", "--json", "OUT/r.json"]),
         (

@@ -275,6 +275,28 @@ def test_oracle_gets_through_where_the_regular_planner_loses_the_tracker() -> No
     assert oracle.final_distance_m < regular.final_distance_m
 
 
+def test_the_planner_aims_inside_its_arrival_radius_and_the_run_records_it() -> None:
+    from sb3_slamirl.navigation.planners import ARRIVAL_RADIUS, RegularPlanner
+
+    env = ActiveSlamEnv(map_spec=_plain_corner())
+    actions = ActionTable.from_env(env)
+    straight = env.encode_action(1, 0.0)
+    pose, goal = np.array([3.0, 2.0, 0.0]), (4.35, 2.0)  # driving straight ends 0.35 m from the goal
+    costs = {}
+    for radius in (0.5, ARRIVAL_RADIUS):
+        planner = RegularPlanner(_plain_corner(), goal, actions, env.step_length, arrival_radius=radius)
+        planner.plan(pose)
+        costs[radius] = planner.follower.costs(pose)[straight]
+    env.close()
+    assert costs[0.5] == pytest.approx(0.35)  # inside 0.5 m it ends the run: its cost is the distance alone
+    assert costs[ARRIVAL_RADIUS] > 0.35  # at 0.25 m it is one more step of the path, costed as such
+    exact = {"actuation_noise": 0.0, "start_jitter": (0.0, 0.0)}
+    result = navigate(_plain_corner(), "regular", seed=0, max_steps=1, **exact)
+    assert result.settings["arrival_radius"] == ARRIVAL_RADIUS and result.settings["goal_radius"] == 0.5
+    with pytest.raises(ValueError, match="arrival_radius must be in"):
+        navigate(_plain_corner(), "regular", arrival_radius=0.6)
+
+
 def test_oracle_leaves_the_env_as_it_found_it() -> None:
     from sb3_slamirl.navigation.planners import OraclePlanner
 

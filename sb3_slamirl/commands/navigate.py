@@ -66,6 +66,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--data", default=None, help=f"slamirl collect's folder (default: {DEFAULT_DATA})")
     parser.add_argument("--goal", default=d["goal"], help="named goal of the map")
     parser.add_argument("--goal-radius", type=positive, default=d["goal_radius"], help="success radius, metres")
+    parser.add_argument(
+        "--arrival-radius",
+        type=positive,
+        default=d["arrival_radius"],
+        help="the robot stops when its estimate is this close to the goal, metres (at most --goal-radius)",
+    )
     parser.add_argument("--max-steps", type=count, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")
     parser.add_argument(
@@ -112,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     env_kwargs = {k: v for k, v in (("width", args.width), ("height", args.height)) if v is not None}
     start = time.perf_counter()
     try:
+        if args.arrival_radius > args.goal_radius:
+            raise ValueError(f"--arrival-radius {args.arrival_radius} must not exceed --goal-radius {args.goal_radius}")
         model, threshold = args.model, args.threshold
         if args.planner in LEARNT_PLANNERS:
             # A model learnt in another env than --data's: its Q and the threshold chosen there disagree.
@@ -134,6 +142,7 @@ def run(args: argparse.Namespace) -> int:
             "data_dir": args.data,
             "goal": args.goal,
             "goal_radius": args.goal_radius,
+            "arrival_radius": args.arrival_radius,
             "max_steps": args.max_steps,
             "pose_source": args.pose,
             "actuation_noise": args.actuation_noise,

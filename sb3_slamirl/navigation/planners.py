@@ -27,6 +27,12 @@ from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import COLLISION_PENALTY, ActionTable, WaypointFollower, predict_poses
 from sb3_slamirl.navigation.path import GlobalPath, UnreachableGoalError, plan_path
 
+ARRIVAL_RADIUS = 0.25
+"""A robot on its pose estimate aims this close to the goal, metres: half the 0.5 m success radius,
+so that up to 0.25 m of odometry drift still ends inside it. Aiming for the success radius itself
+left the truth outside it in 2–5 of 20 runs per map for the regular planner, and up to 9 for the
+SLAM-safe ones (``believed at goal``, issue 14)."""
+
 _BUMPED = OBSERVATION_NAMES.index("bumped")
 _DELTA_FOV = OBSERVATION_NAMES.index("delta_fov")
 # What an action sets in the next observation, known before it is taken (the last-motion fields).
@@ -86,6 +92,8 @@ class RegularPlanner:
     :param step_length: the env's step length, metres.
     :param waypoint_spacing: distance between waypoints on the path, metres.
     :param heading_weight: see :class:`WaypointFollower`.
+    :param arrival_radius: an action that ends this close to the goal, by the pose estimate, wins
+        outright (:data:`ARRIVAL_RADIUS`): the run stops there.
     """
 
     name = "regular"
@@ -98,8 +106,10 @@ class RegularPlanner:
         step_length: float,
         waypoint_spacing: float = 0.5,
         heading_weight: float = 0.5,
+        arrival_radius: float = ARRIVAL_RADIUS,
     ) -> None:
         self.map_spec = map_spec
+        self.arrival_radius = float(arrival_radius)
         self.goal = (float(goal[0]), float(goal[1]))
         self.actions = actions
         self.step_length = step_length
@@ -126,7 +136,13 @@ class RegularPlanner:
         """
         path = plan_path(self.map_spec, (float(pose[0]), float(pose[1])), self.goal, self.waypoint_spacing)
         self.follower = WaypointFollower(
-            path, self.actions, self.step_length, self.map_spec, heading_weight=self.heading_weight, bumps=self.bumps
+            path,
+            self.actions,
+            self.step_length,
+            self.map_spec,
+            heading_weight=self.heading_weight,
+            goal_radius=self.arrival_radius,
+            bumps=self.bumps,
         )
         return path
 
@@ -203,6 +219,7 @@ class SlamSafePlanner(RegularPlanner):
         None predicts nothing, and the next state keeps this one's ΔFOV.
     :param min_overlap: an action predicted to keep fewer features than this is unsafe: the
         tracker, OK from 30 pose inliers, cannot keep them with fewer.
+    :param arrival_radius: see :class:`RegularPlanner`.
     """
 
     def __init__(
@@ -221,8 +238,9 @@ class SlamSafePlanner(RegularPlanner):
         detour_horizon: int = 3,
         covisibility: CovisibilityPredictor | None = None,
         min_overlap: int = 30,
+        arrival_radius: float = ARRIVAL_RADIUS,
     ) -> None:
-        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
+        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, arrival_radius)
         if not np.isfinite(threshold):
             raise ValueError(f"threshold must be finite, got {threshold}")
         self.covisibility = covisibility
@@ -427,7 +445,8 @@ class OraclePlanner(RegularPlanner):
         heading_weight: float = 0.5,
         reuse: bool = True,
     ) -> None:
-        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight)
+        # It drives on the truth, so it aims to arrive within the success radius itself.
+        super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, goal_radius)
         for label, value in (("depth", depth), ("breadth", breadth), ("max_simulations", max_simulations)):
             if int(value) != value or value < 1:
                 raise ValueError(f"{label} must be a positive integer, got {value!r}")

@@ -12,7 +12,8 @@ env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground 
 - ``SLAM lost``: the tracker reported LOST first;
 - ``SLAM never initialised``: the env's reset could not initialise the tracker (no step taken;
   the final distance is then measured from the start);
-- ``believed at goal``: the robot's estimate reached the goal but the truth is farther (drift);
+- ``believed at goal``: the robot's estimate came within ``arrival_radius`` of the goal, where it
+  stops, but the truth is not within ``goal_radius`` (drift);
 - ``stuck``: the estimated distance to the goal did not shrink for ``patience`` steps;
 - ``step cap``: ``max_steps`` ran out.
 """
@@ -35,7 +36,7 @@ from sb3_slamirl.errors import TrackerInitError
 from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
-from sb3_slamirl.navigation.planners import OraclePlanner, RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.planners import ARRIVAL_RADIUS, OraclePlanner, RegularPlanner, SlamSafePlanner
 
 PLANNERS = ("regular", "rl", "irl", "irl-rich", "oracle")
 """Every planner; :data:`~sb3_slamirl.artifacts.LEARNT_PLANNERS` are those gated by a learnt model's Q."""
@@ -121,6 +122,7 @@ def navigate(
     goal: str = "G",
     start: str = "S",
     goal_radius: float = 0.5,
+    arrival_radius: float = ARRIVAL_RADIUS,
     max_steps: int | None = None,
     patience: int = 20,
     pose_source: str = "odometry",
@@ -144,6 +146,8 @@ def navigate(
     :param goal: a named goal of the map.
     :param start: a named start of the map.
     :param goal_radius: success radius, metres.
+    :param arrival_radius: the robot stops when its estimate is this close to the goal, metres (at
+        most ``goal_radius``; the oracle, driving on the truth, aims for ``goal_radius``).
     :param max_steps: step cap; None gives three times the path length in steps, plus 20.
     :param patience: steps without getting 0.25 m closer (by the estimate) before the run counts as stuck.
     :param pose_source: ``odometry`` or ``tracker`` (the tracker's estimate aligned to odometry).
@@ -162,6 +166,8 @@ def navigate(
         raise ValueError(f"unknown planner {planner!r}; valid choices: {list(PLANNERS)}")
     if pose_source not in POSE_SOURCES:
         raise ValueError(f"unknown pose source {pose_source!r}; valid choices: {list(POSE_SOURCES)}")
+    if not 0 < arrival_radius <= goal_radius:
+        raise ValueError(f"arrival_radius must be in (0, goal_radius={goal_radius}], got {arrival_radius}")
     spec = load_map_spec(map_name)
     map_name = spec.name
     if goal not in spec.goals:
@@ -194,7 +200,7 @@ def navigate(
         step_length = float(unwrapped.step_length)
         choice: float | None = None
         if planner == "regular":
-            nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length)
+            nav: RegularPlanner = RegularPlanner(spec, goal_xy, actions, step_length, arrival_radius=arrival_radius)
         elif planner == "oracle":
             nav = OraclePlanner(
                 spec, goal_xy, actions, step_length, unwrapped, goal_radius=goal_radius, reuse=oracle_reuse
@@ -210,7 +216,16 @@ def navigate(
                 unwrapped.world.camera_height,
             )
             nav = SlamSafePlanner(
-                spec, goal_xy, actions, step_length, model, discretizer, choice, name=planner, covisibility=covisibility
+                spec,
+                goal_xy,
+                actions,
+                step_length,
+                model,
+                discretizer,
+                choice,
+                name=planner,
+                covisibility=covisibility,
+                arrival_radius=arrival_radius,
             )
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
         path = nav.plan(start_pose)
@@ -270,7 +285,7 @@ def navigate(
                 reason = "goal reached"
                 break
             believed = math.dist(belief[:2], goal_xy)
-            if believed <= goal_radius:
+            if believed <= arrival_radius:
                 reason = "believed at goal"
                 break
             if believed < best - 0.25:
@@ -316,6 +331,7 @@ def navigate(
                 start,
                 goal,
                 goal_radius,
+                arrival_radius,
             ),
             "max_steps": max_steps,
         },
@@ -331,6 +347,7 @@ def run_settings(
     start: str,
     goal: str,
     goal_radius: float,
+    arrival_radius: float,
 ) -> dict[str, Any]:
     """What decides a navigation run besides its map, planner, model and seed, as its result records it."""
     return {
@@ -342,6 +359,7 @@ def run_settings(
         "start": start,
         "goal": goal,
         "goal_radius": float(goal_radius),
+        "arrival_radius": float(arrival_radius),
     }
 
 
@@ -357,6 +375,7 @@ def default_run_settings(width: int, height: int, frames_per_step: int) -> dict[
         defaults["start"],
         defaults["goal"],
         defaults["goal_radius"],
+        defaults["arrival_radius"],
     )
 
 
