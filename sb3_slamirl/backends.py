@@ -158,41 +158,9 @@ def keep_workers() -> Iterator[None]:
         _KEEPING = previous
         if not previous:
             for backend in _KEPT.values():
+                backend.kept = False
                 backend.close()
             _KEPT.clear()
-
-
-class _KeptBackend:
-    """A pool's handle on kept workers: their ``map`` and ``stream``; closing leaves them running."""
-
-    remote = True
-
-    def __init__(self, backend: ProcessBackend) -> None:
-        self._backend = backend
-        self.workers = backend.workers
-
-    def map(
-        self, fn: Callable[..., Any], jobs: Sequence[tuple], on_result: Callable[[int, Any], None] | None = None
-    ) -> list[Any]:
-        """See :meth:`Backend.map`."""
-        return self._backend.map(fn, jobs, on_result)
-
-    def stream(
-        self,
-        fn: Callable[..., Any],
-        jobs: Iterator[tuple],
-        wanted: Callable[[int], bool],
-        on_result: Callable[[Any], None],
-    ) -> None:
-        """See :meth:`Backend.stream`."""
-        self._backend.stream(fn, jobs, wanted, on_result)
-
-    def close(self, abort: bool = False) -> None:
-        """Nothing, unless ``abort``: then the kept workers stop, running jobs too."""
-        if abort:
-            self._backend.close(abort=True)
-            if _KEPT.get(self.workers) is self._backend:
-                del _KEPT[self.workers]
 
 
 def make_backend(settings: BackendSettings, workers: int) -> Backend:
@@ -207,11 +175,12 @@ def make_backend(settings: BackendSettings, workers: int) -> Backend:
         return RayBackend(workers, settings)
     if _KEEPING and workers > 1:
         kept = _KEPT.get(workers)
-        if kept is None or not kept.usable:
+        if kept is None or not kept.usable:  # first use, or aborted or broken since
             if kept is not None:
                 kept.close(abort=True)
             kept = _KEPT[workers] = ProcessBackend(workers)
-        return _KeptBackend(kept)
+            kept.kept = True
+        return kept
     return ProcessBackend(workers)
 
 
@@ -269,6 +238,7 @@ class ProcessBackend:
     def __init__(self, workers: int = 1) -> None:
         self.workers = workers
         self.remote = workers > 1
+        self.kept = False  # inside keep_workers: a plain close leaves the workers for the next pool
         self._pool: futures.ProcessPoolExecutor | None = None
         if self.remote:
             context = multiprocessing.get_context("spawn")  # a forked pybullet client is not safe to use
@@ -285,9 +255,10 @@ class ProcessBackend:
         """Stop the worker processes.
 
         :param abort: stop running jobs too (an error or Ctrl-C ends the run: waiting for episodes
-            whose results nobody will read only delays the exit); jobs that finished are kept.
+            whose results nobody will read only delays the exit); jobs that finished are kept. Kept
+            workers (:func:`keep_workers`) stop only on ``abort``.
         """
-        if self._pool is None:
+        if self._pool is None or (self.kept and not abort):
             return
         processes = list((self._pool._processes or {}).values())  # the executor has no public handle
         self._pool.shutdown(wait=not abort, cancel_futures=True)

@@ -21,7 +21,8 @@ def test_spread_cycles_maps_with_consecutive_seeds():
         EpisodePool(0)
 
 
-def test_two_workers_give_the_episodes_of_one_process():
+def _exploring_model_and_its_local_episodes() -> tuple[TabularQ, list, list]:
+    """An untrained table, two seeded episodes, and their expectations played in this process."""
     env = ActiveSlamEnv("map1", **CONFIG)
     # An untrained table explores with its own seeded RNG: the zip sent to workers must carry everything.
     model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
@@ -29,6 +30,11 @@ def test_two_workers_give_the_episodes_of_one_process():
     episodes = spread(["map1", "map2"], 2, seed=5)
     with EpisodePool(1, env_factory=make_env) as pool:
         local = pool_expectations(pool, model, CONFIG, episodes, gamma=0.9)
+    return model, episodes, local
+
+
+def test_two_workers_give_the_episodes_of_one_process():
+    model, episodes, local = _exploring_model_and_its_local_episodes()
     finished = []
     with EpisodePool(2, env_factory=make_env) as pool:
         parallel = pool_expectations(pool, model, CONFIG, episodes, 0.9, on_result=lambda i, _: finished.append(i))
@@ -49,12 +55,7 @@ def _children_left(before: set[int], seconds: float = 30.0) -> set[int]:
 
 
 def test_pools_inside_keep_workers_run_on_the_same_processes_and_give_the_same_episodes():
-    env = ActiveSlamEnv("map1", **CONFIG)
-    model = TabularQ("TabularPolicy", env, exploration_rate=0.5)
-    env.close()
-    episodes = spread(["map1", "map2"], 2, seed=5)
-    with EpisodePool(1, env_factory=make_env) as pool:
-        local = pool_expectations(pool, model, CONFIG, episodes, gamma=0.9)
+    model, episodes, local = _exploring_model_and_its_local_episodes()
     before = {p.pid for p in multiprocessing.active_children()}
     with keep_workers():
         runs = []
