@@ -123,6 +123,8 @@ def bad_inputs(data: Path, expert: Path, scratch: Path) -> list[tuple[str, list[
         ("navigate: negative radius", ["navigate", "--goal-radius", "-1", "--json", "OUT/r.json"]),
         ("navigate: zero steps", ["navigate", "--max-steps", "0", "--json", "OUT/r.json"]),
         ("navigate: arrival beyond success", ["navigate", "--arrival-radius", "0.8", "--json", "OUT/r.json"]),
+        ("navigate: negative risk weight", ["navigate", "--risk-weight", "-0.5", "--json", "OUT/r.json"]),
+        ("navigate: fractional overlap", ["navigate", "--min-overlap", "4.5", "--json", "OUT/r.json"]),
         ("navigate: json is a folder", ["navigate", "--json", "OUT"]),
         ("navigate: unknown planner", ["navigate", "--planner", "teleport", "--json", "OUT/r.json"]),
         (

@@ -144,6 +144,34 @@ def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe(table_one_
     assert decision.safe and decision.action == decision.preferred
 
 
+def test_slam_safe_planner_trades_path_metres_for_q_among_safe_actions(table_one_model: TabularQ) -> None:
+    spec = MapSpec("open", [], (0.0, 10.0, 0.0, 4.0))
+    fold = TableOneDiscretizer()
+    obs = np.zeros(14, dtype=np.float32)
+    pose = np.array([3.0, 2.0, 0.0])
+    row = table_one_model.q_table[0]
+
+    def planner(risk_weight: float) -> SlamSafePlanner:
+        return SlamSafePlanner(
+            spec, (9.0, 2.0), ACTIONS, 1.0, table_one_model, fold, threshold=0.0, risk_weight=risk_weight
+        )  # fmt: skip
+
+    row[:] = 1.0
+    preferred = planner(0.0).act(obs, pose).action
+    row[fold.action(preferred)] = 0.1  # the path's motion barely clears the threshold; every other one is safest
+    gate_only = planner(0.0)
+    assert gate_only.act(obs, pose).action == preferred, "a gate alone takes any action above the threshold"
+    q = gate_only.action_q(obs)
+    risk = gate_only.risk(q)
+    assert risk[preferred] == pytest.approx(0.9) and risk.min() == 0.0 and np.all(risk[q == 1.0] == 0.0)
+    ranked = planner(5.0).act(obs, pose)
+    assert ranked.safe and ranked.action != preferred and q[ranked.action] == 1.0
+    assert ranked.reason.startswith("Q rates ") and ranked.reason.endswith(f"against the path's {q[preferred]:.3f}")
+    for bad in (-1.0, float("nan")):
+        with pytest.raises(ValueError, match="risk_weight must be a non-negative number of metres"):
+            planner(bad)
+
+
 def test_looking_further_with_fewer_allowed_actions_never_costs_less() -> None:
     spec = _two_rooms()
     path = plan_path(spec, (1.0, 1.0), (8.0, 5.0))
@@ -216,8 +244,14 @@ def test_short_real_navigation_runs(tmp_path, table_one_model: TabularQ) -> None
     table_one_model.q_table[:] = 1.0
     table_one_model.q_table[:, :20] = -1.0
     table_one_model.save(tmp_path / "strict.zip")
-    safe = navigate("map1", "rl", seed=0, model=tmp_path / "strict.zip", threshold=0.0, max_steps=1, env_kwargs=tiny)
+    safe = navigate(
+        "map1", "rl", seed=0, model=tmp_path / "strict.zip", threshold=0.0, max_steps=1, env_kwargs=tiny,
+        min_overlap=40, risk_weight=0.5,
+    )  # fmt: skip
     assert safe.steps == 1 and safe.n_unsafe == 1 and safe.threshold == 0.0
+    # What decides a SLAM-safe run is recorded with it; a regular run, which uses neither, records neither.
+    assert safe.settings["min_overlap"] == 40 and safe.settings["risk_weight"] == 0.5
+    assert "risk_weight" not in regular.settings and "min_overlap" not in regular.settings
 
 
 def test_tracker_pose_undoes_the_monocular_similarity() -> None:

@@ -72,6 +72,18 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=d["arrival_radius"],
         help="the robot stops when its estimate is this close to the goal, metres (at most --goal-radius)",
     )
+    parser.add_argument(
+        "--min-overlap",
+        type=natural,
+        default=d["min_overlap"],
+        help="rl/irl planners: refuse an action predicted to keep fewer of the tracker's inliers in view",
+    )
+    parser.add_argument(
+        "--risk-weight",
+        type=non_negative,
+        default=d["risk_weight"],
+        help="rl/irl planners: path metres given up to take the safe action Q rates safest (0: Q only gates)",
+    )
     parser.add_argument("--max-steps", type=count, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")
     parser.add_argument(
@@ -143,6 +155,8 @@ def run(args: argparse.Namespace) -> int:
             "goal": args.goal,
             "goal_radius": args.goal_radius,
             "arrival_radius": args.arrival_radius,
+            "min_overlap": args.min_overlap,
+            "risk_weight": args.risk_weight,
             "max_steps": args.max_steps,
             "pose_source": args.pose,
             "actuation_noise": args.actuation_noise,

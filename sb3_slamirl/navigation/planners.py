@@ -33,6 +33,16 @@ so that up to 0.25 m of odometry drift still ends inside it. Aiming for the succ
 left the truth outside it in 2–5 of 20 runs per map for the regular planner, and up to 9 for the
 SLAM-safe ones (``believed at goal``, issue 14)."""
 
+MIN_OVERLAP = 45
+"""A SLAM-safe planner refuses an action predicted to keep fewer of the tracker's pose inliers in view:
+the oracle's margin (:class:`OraclePlanner`'s ``min_inliers``) over the 30 the tracker needs, since the
+prediction sees neither the image border nor the features a turn sweeps past. Chosen on seeds 100–119,
+not the evaluation's 0–19 (docs/navigation.md)."""
+
+RISK_WEIGHT = 1.0
+"""Metres of path a SLAM-safe decision gives up to take the safest safe action instead of the riskiest
+(:meth:`SlamSafePlanner.risk`); chosen with :data:`MIN_OVERLAP`."""
+
 _BUMPED = OBSERVATION_NAMES.index("bumped")
 _DELTA_FOV = OBSERVATION_NAMES.index("delta_fov")
 # What an action sets in the next observation, known before it is taken (the last-motion fields).
@@ -220,6 +230,9 @@ class SlamSafePlanner(RegularPlanner):
     :param min_overlap: an action predicted to keep fewer features than this is unsafe: the
         tracker, OK from 30 pose inliers, cannot keep them with fewer.
     :param arrival_radius: see :class:`RegularPlanner`.
+    :param risk_weight: metres of path a decision gives up to take the safest safe action instead of
+        the riskiest (:meth:`risk`): Q ranks the safe actions too, not only gates them. 0 uses Q as a
+        gate alone.
     """
 
     def __init__(
@@ -237,12 +250,16 @@ class SlamSafePlanner(RegularPlanner):
         heading_weight: float = 0.5,
         detour_horizon: int = 3,
         covisibility: CovisibilityPredictor | None = None,
-        min_overlap: int = 30,
+        min_overlap: int = MIN_OVERLAP,
         arrival_radius: float = ARRIVAL_RADIUS,
+        risk_weight: float = RISK_WEIGHT,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, arrival_radius)
         if not np.isfinite(threshold):
             raise ValueError(f"threshold must be finite, got {threshold}")
+        if not (np.isfinite(risk_weight) and risk_weight >= 0):
+            raise ValueError(f"risk_weight must be a non-negative number of metres, got {risk_weight}")
+        self.risk_weight = float(risk_weight)
         self.covisibility = covisibility
         self.min_overlap = int(min_overlap)
         self.model = model
@@ -274,6 +291,17 @@ class SlamSafePlanner(RegularPlanner):
             return None
         ends = predict_poses(np.asarray(pose, dtype=float), self.actions, self.step_length)
         return self.covisibility.predict(pose, keypoints, ends)
+
+    def risk(self, q: np.ndarray) -> np.ndarray:
+        """How far each action's Q falls short of the best in its state, as a fraction of the best's
+        margin over the threshold: 0 for the best action, 1 at the threshold (clipped to [0, 1]).
+
+        :param q: Q rows over the env actions, ``(n_actions,)`` or ``(n, n_actions)``.
+        """
+        q = np.asarray(q, dtype=float)
+        best = q.max(axis=-1, keepdims=True)
+        margin = np.maximum(best - self.threshold, 1e-9)  # a state with no safe action has no safe action to rank
+        return np.clip((best - q) / margin, 0.0, 1.0)
 
     def next_safe(self, observation: np.ndarray, overlap: np.ndarray | None = None) -> np.ndarray:
         """Which actions are safe after each action: ``(n_actions, n_actions)``, row ``a`` for the step after ``a``.
@@ -348,13 +376,18 @@ class SlamSafePlanner(RegularPlanner):
             # path-following action whose plan needs a motion the robot will refuse (a sharp turn
             # ahead) leads to that refusal, and to oscillation.
             allowed = self.next_safe(observation, overlap)
-            costs = self.follower.costs(pose, allowed, self.detour_horizon) + self._repeat_penalty(pose)
-            detours = np.argsort(costs, kind="stable")
-            action = int(detours[is_safe[detours]][0])
+            # Among the safe first steps, those Q rates safer cost less. Later steps are only gated: on
+            # seeds 100-119 pricing their predicted Q too lengthened the routes and lost more runs.
+            gated = self.follower.costs(pose, allowed, self.detour_horizon) + self._repeat_penalty(pose)
+            safe = np.flatnonzero(is_safe)
+            ranked_costs = gated + self.risk_weight * self.risk(q)
+            action, gated_action = (int(safe[np.argmin(c[safe])]) for c in (ranked_costs, gated))
             d, turn = self.actions.directions[action], self.actions.turns_deg[action]
             motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
             if action == preferred:
                 reason = "follow path"
+            elif preferred_safe and gated_action == preferred:
+                reason = f"Q rates {motion} safer: Q={q[action]:.3f} against the path's {q[preferred]:.3f}"
             elif preferred_safe:
                 reason = f"the path ahead needs unsafe motions; safe plan {motion}"
             elif q[preferred] < self.threshold:

@@ -36,7 +36,14 @@ from sb3_slamirl.errors import TrackerInitError
 from sb3_slamirl.io import write_json
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
-from sb3_slamirl.navigation.planners import ARRIVAL_RADIUS, OraclePlanner, RegularPlanner, SlamSafePlanner
+from sb3_slamirl.navigation.planners import (
+    ARRIVAL_RADIUS,
+    MIN_OVERLAP,
+    RISK_WEIGHT,
+    OraclePlanner,
+    RegularPlanner,
+    SlamSafePlanner,
+)
 
 PLANNERS = ("regular", "rl", "irl", "irl-rich", "oracle")
 """Every planner; :data:`~sb3_slamirl.artifacts.LEARNT_PLANNERS` are those gated by a learnt model's Q."""
@@ -131,6 +138,8 @@ def navigate(
     env_kwargs: dict[str, Any] | None = None,
     start_jitter: tuple[float, float] = START_JITTER,
     oracle_reuse: bool = True,
+    min_overlap: int = MIN_OVERLAP,
+    risk_weight: float = RISK_WEIGHT,
 ) -> NavigationResult:
     """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
 
@@ -158,6 +167,8 @@ def navigate(
     :param start_jitter: ``(metres, degrees)`` of the start's seeded jitter; ``(0, 0)`` starts exactly at ``start``.
     :param oracle_reuse: the oracle takes its steps from the outcomes it simulated (the same run, faster);
         False simulates every step afresh (``scripts/bench_oracle.py --reuse-check`` compares the two).
+    :param min_overlap: a SLAM-safe planner's fewest predicted features kept (:data:`MIN_OVERLAP`).
+    :param risk_weight: a SLAM-safe planner's price of Q's risk, metres (:data:`RISK_WEIGHT`).
     :raises ValueError: an unknown planner, pose source, map, start or goal.
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
@@ -226,6 +237,8 @@ def navigate(
                 name=planner,
                 covisibility=covisibility,
                 arrival_radius=arrival_radius,
+                min_overlap=min_overlap,
+                risk_weight=risk_weight,
             )
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
         path = nav.plan(start_pose)
@@ -334,6 +347,12 @@ def navigate(
                 arrival_radius,
             ),
             "max_steps": max_steps,
+            # Only the SLAM-safe planners have these: the regular and oracle runs of a certification stay valid.
+            **(
+                {"min_overlap": nav.min_overlap, "risk_weight": nav.risk_weight}
+                if isinstance(nav, SlamSafePlanner)
+                else {}
+            ),
         },
     )
 
