@@ -36,7 +36,7 @@ SLAM-safe ones (``believed at goal``, issue 14)."""
 MIN_OVERLAP = 45
 """A SLAM-safe planner refuses an action predicted to keep fewer of the tracker's pose inliers in view:
 the oracle's margin (:class:`OraclePlanner`'s ``min_inliers``) over the 30 the tracker needs, since the
-prediction sees neither the image border nor the features a turn sweeps past. Chosen on seeds 100–119,
+prediction sees neither the image border nor the features a turn sweeps past. Chosen on seeds 100–139,
 not the evaluation's 0–19 (docs/navigation.md)."""
 
 RISK_WEIGHT = 1.0
@@ -296,11 +296,11 @@ class SlamSafePlanner(RegularPlanner):
         """How far each action's Q falls short of the best in its state, as a fraction of the best's
         margin over the threshold: 0 for the best action, 1 at the threshold (clipped to [0, 1]).
 
-        :param q: Q rows over the env actions, ``(n_actions,)`` or ``(n, n_actions)``.
+        :param q: Q of one state over the env actions, ``(n_actions,)`` (:meth:`action_q`).
         """
         q = np.asarray(q, dtype=float)
-        best = q.max(axis=-1, keepdims=True)
-        margin = np.maximum(best - self.threshold, 1e-9)  # a state with no safe action has no safe action to rank
+        best = q.max()
+        margin = max(best - self.threshold, 1e-9)  # a state with no safe action has no safe action to rank
         return np.clip((best - q) / margin, 0.0, 1.0)
 
     def next_safe(self, observation: np.ndarray, overlap: np.ndarray | None = None) -> np.ndarray:
