@@ -108,7 +108,7 @@ PAPER = Profile(  # the paper's scale; on 2 cores many hours, dominated by μ ep
     nav_maps=NAV_MAPS,
     nav_runs=20,
 )
-FULL = Profile(  # every stage at the paper's episode counts, 30 min on 2 idle cores (29.0 min measured)
+FULL = Profile(  # every stage at the paper's episode counts, about 30 min on 2 idle cores (27–29 min measured)
     n_transitions=4_000,
     width=320,
     height=240,

@@ -76,13 +76,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--min-overlap",
         type=natural,
         default=d["min_overlap"],
-        help="rl/irl planners: refuse an action predicted to keep fewer of the tracker's inliers in view",
+        help="rl, irl, irl-rich: refuse an action predicted to keep fewer of the tracker's inliers in view",
     )
     parser.add_argument(
         "--risk-weight",
         type=non_negative,
         default=d["risk_weight"],
-        help="rl/irl planners: path metres given up to take the safe action Q rates safest (0: Q only gates)",
+        help="rl, irl, irl-rich: path metres given up to take the safe action Q rates safest (0: Q only gates)",
     )
     parser.add_argument("--max-steps", type=count, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")

@@ -227,8 +227,8 @@ class SlamSafePlanner(RegularPlanner):
     :param covisibility: predicts each action's ΔFOV from the tracker's inliers, the floor plan and
         the pose estimate (:class:`~sb3_slamirl.navigation.covisibility.CovisibilityPredictor`);
         None predicts nothing, and the next state keeps this one's ΔFOV.
-    :param min_overlap: an action predicted to keep fewer features than this is unsafe: the
-        tracker, OK from 30 pose inliers, cannot keep them with fewer.
+    :param min_overlap: an action predicted to keep fewer features than this is unsafe
+        (:data:`MIN_OVERLAP`: a margin over the 30 pose inliers the tracker needs).
     :param arrival_radius: see :class:`RegularPlanner`.
     :param risk_weight: metres of path a decision gives up to take the safest safe action instead of
         the riskiest (:meth:`risk`): Q ranks the safe actions too, not only gates them. 0 uses Q as a
@@ -478,7 +478,7 @@ class OraclePlanner(RegularPlanner):
         heading_weight: float = 0.5,
         reuse: bool = True,
     ) -> None:
-        # It drives on the truth, so it aims to arrive within the success radius itself.
+        # It drives on the truth, so it aims to arrive within the success radius itself: its arrival_radius.
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, goal_radius)
         for label, value in (("depth", depth), ("breadth", breadth), ("max_simulations", max_simulations)):
             if int(value) != value or value < 1:
@@ -489,7 +489,6 @@ class OraclePlanner(RegularPlanner):
         self.min_inliers = int(min_inliers)
         self.max_simulations = int(max_simulations)
         self.distinct_turn_deg = float(distinct_turn_deg)
-        self.goal_radius = float(goal_radius)
         self.n_simulations = 0  # simulated steps over the whole run
         self.n_reused = 0  # of them, and of the steps taken, those restored from an outcome kept instead of run
         self.reuse = bool(reuse)
@@ -536,7 +535,7 @@ class OraclePlanner(RegularPlanner):
             _, _, terminated, _, info = outcome.result
             steps = 0
             if not terminated and info["tracker_state"] == "OK" and info["n_inliers"] >= self.min_inliers:
-                reached = math.dist(info["pose_gt"][:2], self.goal) <= self.goal_radius
+                reached = math.dist(info["pose_gt"][:2], self.goal) <= self.arrival_radius
                 if reached or depth == 1:
                     steps = depth
                 else:
