@@ -309,6 +309,32 @@ def test_oracle_gets_through_where_the_regular_planner_loses_the_tracker() -> No
     assert oracle.final_distance_m < regular.final_distance_m
 
 
+def test_a_run_past_slam_loss_drives_on_and_says_when_tracking_was_lost() -> None:
+    exact = {"actuation_noise": 0.0, "start_jitter": (0.0, 0.0)}
+    ended = navigate(_plain_corner(), "regular", seed=0, max_steps=3, **exact)
+    assert ended.reason == "SLAM lost" and ended.slam_lost_step == ended.steps == 1
+    assert "end_on_slam_loss" not in ended.settings  # the default: certified runs keep their settings
+    past = navigate(_plain_corner(), "regular", seed=0, max_steps=3, end_on_slam_loss=False, **exact)
+    assert past.steps == 3 and past.reason == "step cap" and past.slam_lost_step == 1
+    assert past.settings["end_on_slam_loss"] is False
+    assert past.trajectory_gt[:2] == ended.trajectory_gt  # the same run up to the loss
+
+
+def test_slamirl_navigate_past_slam_loss_counts_the_runs_that_lost_it(tmp_path, capsys) -> None:
+    from sb3_slamirl.commands import main
+    from sb3_slamirl.io import read_json
+
+    path = tmp_path / "plain_corner.json"
+    path.write_text(json.dumps(_plain_corner().to_dict()))
+    argv = ["navigate", "--map", str(path), "--runs", "2", "--max-steps", "3", "--json", str(tmp_path / "runs.json")]
+    assert main([*argv, "--past-slam-loss"]) == 0
+    runs = read_json(tmp_path / "runs.json")
+    assert all(r["settings"]["end_on_slam_loss"] is False and r["reason"] != "SLAM lost" for r in runs)
+    lost = sum(r["slam_lost_step"] is not None for r in runs)
+    assert lost >= 1  # its sharp first turns face the plain walls
+    assert f"(SLAM lost on the way in {lost})" in capsys.readouterr().out
+
+
 def test_the_planner_aims_inside_its_arrival_radius_and_the_run_records_it() -> None:
     from sb3_slamirl.navigation.planners import ARRIVAL_RADIUS, RegularPlanner
 

@@ -84,6 +84,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default=d["risk_weight"],
         help="rl, irl, irl-rich: path metres given up to take the safe action Q rates safest (0: Q only gates)",
     )
+    parser.add_argument(
+        "--past-slam-loss",
+        action="store_true",
+        help="a lost tracker does not end the run: the robot drives on, on odometry (with --planner regular: "
+        "the drift floor of its route, docs/navigation.md)",
+    )
     parser.add_argument("--max-steps", type=count, default=None, help="step cap (default: 3 × path length + 20)")
     parser.add_argument("--pose", default=d["pose_source"], choices=POSE_SOURCES, help="what the robot drives on")
     parser.add_argument(
@@ -157,6 +163,7 @@ def run(args: argparse.Namespace) -> int:
             "arrival_radius": args.arrival_radius,
             "min_overlap": args.min_overlap,
             "risk_weight": args.risk_weight,
+            "end_on_slam_loss": not args.past_slam_loss,
             "max_steps": args.max_steps,
             "pose_source": args.pose,
             "actuation_noise": args.actuation_noise,
@@ -166,6 +173,8 @@ def run(args: argparse.Namespace) -> int:
 
         def show(i: int, result: Any) -> None:
             shown = "" if result.threshold is None else f", threshold {result.threshold:.3f}"
+            if result.slam_lost_step is not None and result.reason != "SLAM lost":
+                shown += f", SLAM lost after step {result.slam_lost_step}"
             tqdm.write(
                 f"{result.map_name} {result.planner} seed {result.seed}: {'SUCCESS' if result.success else 'FAILURE'} "
                 f"({result.reason}) after {result.steps} steps, {result.final_distance_m:.2f} m from the goal; "
@@ -187,8 +196,13 @@ def run(args: argparse.Namespace) -> int:
         return refuse("navigate", err)
     if args.runs > 1:
         minutes = (time.perf_counter() - start) / 60.0
+        lost = (
+            ""
+            if not args.past_slam_loss
+            else f" (SLAM lost on the way in {sum(r.slam_lost_step is not None for r in results)})"
+        )
         print(
-            f"{sum(r.success for r in results)}/{len(results)} runs succeeded; "
+            f"{sum(r.success for r in results)}/{len(results)} runs succeeded{lost}; "
             f"{len(results) / minutes:.1f} navigation runs per minute"
         )
     if args.json:

@@ -16,6 +16,10 @@ env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground 
   stops, but the truth is not within ``goal_radius`` (drift);
 - ``stuck``: the estimated distance to the goal did not shrink for ``patience`` steps;
 - ``step cap``: ``max_steps`` ran out.
+
+With ``end_on_slam_loss=False`` a lost tracker does not end the run: the robot drives on, on odometry, and
+``slam_lost_step`` records when tracking was lost. With the regular planner that measures the drift floor
+of its route: what odometry alone leaves of it when SLAM never fails (docs/navigation.md).
 """
 
 from __future__ import annotations
@@ -81,6 +85,7 @@ class NavigationResult:
     :param map_fingerprint: :meth:`MapSpec.fingerprint` of the map the run drove on.
     :param settings: what else decides the run besides map, planner and seed: the env's image size,
         frames per step, actuation noise and start jitter, the start, goal and goal radius.
+    :param slam_lost_step: the step after which the tracker first reported LOST; None while it held.
     """
 
     map_name: str
@@ -104,6 +109,7 @@ class NavigationResult:
     decision_time_s: float = 0.0
     map_fingerprint: str = ""
     settings: dict[str, Any] = field(default_factory=dict)
+    slam_lost_step: int | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a JSON-ready dict."""
@@ -140,6 +146,7 @@ def navigate(
     oracle_reuse: bool = True,
     min_overlap: int = MIN_OVERLAP,
     risk_weight: float = RISK_WEIGHT,
+    end_on_slam_loss: bool = True,
 ) -> NavigationResult:
     """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
 
@@ -169,6 +176,8 @@ def navigate(
         False simulates every step afresh (``scripts/bench_oracle.py --reuse-check`` compares the two).
     :param min_overlap: a SLAM-safe planner's fewest predicted features kept (:data:`MIN_OVERLAP`).
     :param risk_weight: a SLAM-safe planner's price of Q's risk, metres (:data:`RISK_WEIGHT`).
+    :param end_on_slam_loss: a lost tracker ends the run (``SLAM lost``); False drives on past it, on the
+        pose estimate, to measure what drift alone leaves of a route (see the module docstring).
     :raises ValueError: an unknown planner, pose source, map, start or goal.
     :raises UnreachableGoalError: no collision-free path to the goal.
     :raises FileNotFoundError: a missing model or dataset, naming the command that writes it.
@@ -247,6 +256,7 @@ def navigate(
         unwrapped.max_steps = max_steps + 1  # our cap decides; the env must not truncate first
 
         best, since_best, n_unsafe, steps, reason = math.inf, 0, 0, 0, "step cap"
+        slam_lost_step: int | None = None
         try:
             obs, info = env.reset(seed=seed)
         except TrackerInitError:
@@ -291,7 +301,9 @@ def navigate(
                     belief = tracker_pose.update(info["T_wc_est"], belief)
             traj_gt.append(tuple(truth[:2]))
             traj_belief.append(tuple(belief[:2]))
-            if terminated:
+            if terminated and slam_lost_step is None:
+                slam_lost_step = steps
+            if terminated and end_on_slam_loss:
                 reason = "SLAM lost"
                 break
             if math.dist(truth[:2], goal_xy) <= goal_radius:
@@ -353,7 +365,10 @@ def navigate(
                 if isinstance(nav, SlamSafePlanner)
                 else {}
             ),
+            # Recorded only off its default, for the same reason: a run past SLAM loss is another experiment.
+            **({} if end_on_slam_loss else {"end_on_slam_loss": False}),
         },
+        slam_lost_step=slam_lost_step,
     )
 
 
