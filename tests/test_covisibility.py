@@ -37,7 +37,7 @@ def test_rays_land_on_the_wall_ahead_or_on_the_floor() -> None:
 def test_motions_keep_what_stays_in_view_and_in_sight() -> None:
     wall = Wall((3.0, -4.0), (3.0, 4.0), "posters")
     predictor = _predictor([wall])
-    pose, keypoints = np.zeros(3), _grid(np.linspace(10, 110, 5))
+    pose, keypoints = np.zeros(3), _grid(np.linspace(20, 110, 5))  # clear of ORB's 19 px border
     n = len(predictor.locate(pose, keypoints))
     poses = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, np.radians(30)], [0.0, 0.0, np.pi / 2]])
     kept = predictor.predict(pose, keypoints, poses)
@@ -50,3 +50,12 @@ def test_motions_keep_what_stays_in_view_and_in_sight() -> None:
     assert screened.count(points, poses[:1])[0] == 0
     with pytest.raises(ValueError, match="camera_matrix must be 3×3"):
         CovisibilityPredictor(MapSpec("box", [wall], (-5.0, 5.0, -5.0, 5.0)), np.eye(2), (320, 240))
+
+
+def test_a_feature_in_orbs_image_border_is_not_kept() -> None:
+    predictor = _predictor([Wall((3.0, -4.0), (3.0, 4.0), "posters")])
+    pose = np.zeros(3)
+    inside, border = np.array([[160.0, 60.0], [40.0, 60.0]]), np.array([[10.0, 60.0], [160.0, 230.0]])
+    assert predictor.margin_px == 19.0  # the tracker's edge threshold: ORB detects nothing nearer the border
+    assert predictor.predict(pose, inside, pose[None])[0] == 2
+    assert predictor.predict(pose, border, pose[None])[0] == 0  # even standing still

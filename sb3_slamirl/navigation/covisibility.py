@@ -5,7 +5,8 @@ can predict it before it moves, from what it has: the floor plan, its pose estim
 model and where in the image its tracker's inliers are. Each inlier's ray, cast from the believed
 camera into the floor plan, meets a wall or the floor: that is the feature's position in metres,
 with no monocular scale to recover. A candidate motion's end pose keeps the features that project
-inside its image, in front of the camera and not behind another wall. No image is rendered and
+inside its image (clear of the border where ORB detects nothing), in front of the camera and not
+behind another wall. No image is rendered and
 nothing is simulated: the prediction is as good as the floor plan and the pose estimate.
 """
 
@@ -17,6 +18,7 @@ import numpy as np
 
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.envs.world import CAMERA_HEIGHT_M, camera_pose
+from sb3_slamirl.slam.tracker import TrackerConfig
 
 _NEAR_M = 0.1  # a feature closer than this to the camera is not tracked
 _EPS = 1e-9
@@ -33,7 +35,9 @@ class CovisibilityPredictor:
     :param camera_matrix: the 3×3 intrinsics of the camera.
     :param image_size: ``(width, height)`` in pixels.
     :param camera_height: the camera's height above the floor, metres (it looks horizontally).
-    :param margin_px: a feature must project this far inside the image to count.
+    :param margin_px: a feature must project this far inside the image to count. ORB detects nothing
+        nearer the border than its edge threshold (:class:`~sb3_slamirl.slam.tracker.TrackerConfig`'s
+        ``edge_threshold``, 19 px), so a motion that moves a feature there loses it.
     """
 
     def __init__(
@@ -42,7 +46,7 @@ class CovisibilityPredictor:
         camera_matrix: np.ndarray,
         image_size: tuple[int, int],
         camera_height: float = CAMERA_HEIGHT_M,
-        margin_px: float = 4.0,
+        margin_px: float = float(TrackerConfig.edge_threshold),
     ) -> None:
         self.K = np.asarray(camera_matrix, dtype=float)
         if self.K.shape != (3, 3):
@@ -58,11 +62,17 @@ class CovisibilityPredictor:
     def from_env(cls, env: Any, map_spec: MapSpec | None = None) -> CovisibilityPredictor:
         """The predictor of an :class:`~sb3_slamirl.envs.active_slam.ActiveSlamEnv`'s camera.
 
-        :param env: the unwrapped env (its ``camera_matrix`` and ``world``).
+        :param env: the unwrapped env (its ``camera_matrix``, ``world`` and its tracker's ORB border).
         :param map_spec: the floor plan the robot has; None takes the env's map.
         """
         world = env.world
-        return cls(map_spec or env.map_spec, env.camera_matrix, (world.width, world.height), world.camera_height)
+        return cls(
+            map_spec or env.map_spec,
+            env.camera_matrix,
+            (world.width, world.height),
+            world.camera_height,
+            margin_px=float(env.tracker.config.edge_threshold),
+        )
 
     def locate(self, pose: np.ndarray, keypoints: np.ndarray) -> np.ndarray:
         """Where the features at ``keypoints`` lie, casting their rays from a robot at ``pose``.

@@ -33,11 +33,11 @@ so that up to 0.25 m of odometry drift still ends inside it. Aiming for the succ
 left the truth outside it in 2–5 of 20 runs per map for the regular planner, and up to 9 for the
 SLAM-safe ones (``believed at goal``, issue 14)."""
 
-MIN_OVERLAP = 45
+MIN_OVERLAP = 35
 """A SLAM-safe planner refuses an action predicted to keep fewer of the tracker's pose inliers in view:
-the oracle's margin (:class:`OraclePlanner`'s ``min_inliers``) over the 30 the tracker needs, since the
-prediction sees neither the image border nor the features a turn sweeps past. Chosen on seeds 100–139,
-not the evaluation's 0–19 (docs/navigation.md)."""
+a margin over the 30 the tracker needs, since the prediction does not see the features a motion sweeps
+past. 45 (the oracle's ``min_inliers``) while the prediction counted features in ORB's image border;
+with the border excluded, 35. Chosen on seeds 100–139, not the evaluation's 0–19 (docs/navigation.md)."""
 
 RISK_WEIGHT = 1.0
 """Metres of path a SLAM-safe decision gives up to take the safest safe action instead of the riskiest

@@ -229,12 +229,7 @@ def navigate(
             # The model's own states: its ΔFOV bins may be fitted to its data, or its state richer than Table 1.
             discretizer = getattr(model, "discretizer", None) or unwrapped.tabular_discretizer
             choice = threshold if threshold is not None else load_threshold(model, discretizer, data_dir).threshold
-            covisibility = CovisibilityPredictor(
-                spec,
-                unwrapped.camera_matrix,
-                (unwrapped.world.width, unwrapped.world.height),
-                unwrapped.world.camera_height,
-            )
+            covisibility = CovisibilityPredictor.from_env(unwrapped, spec)
             nav = SlamSafePlanner(
                 spec,
                 goal_xy,
