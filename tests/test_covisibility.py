@@ -7,6 +7,7 @@ import pytest
 
 from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
+from sb3_slamirl.slam.tracker import TrackerConfig
 
 K = np.array([[160.0, 0.0, 160.0], [0.0, 160.0, 119.0], [0.0, 0.0, 1.0]])  # 90° horizontal field of view
 HEIGHT = 0.45
@@ -56,6 +57,6 @@ def test_a_feature_in_orbs_image_border_is_not_kept() -> None:
     predictor = _predictor([Wall((3.0, -4.0), (3.0, 4.0), "posters")])
     pose = np.zeros(3)
     inside, border = np.array([[160.0, 60.0], [40.0, 60.0]]), np.array([[10.0, 60.0], [160.0, 230.0]])
-    assert predictor.margin_px == 19.0  # the tracker's edge threshold: ORB detects nothing nearer the border
+    assert predictor.margin_px == TrackerConfig().edge_threshold  # ORB detects nothing nearer the border (19 px)
     assert predictor.predict(pose, inside, pose[None])[0] == 2
     assert predictor.predict(pose, border, pose[None])[0] == 0  # even standing still

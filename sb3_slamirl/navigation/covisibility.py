@@ -6,8 +6,8 @@ model and where in the image its tracker's inliers are. Each inlier's ray, cast 
 camera into the floor plan, meets a wall or the floor: that is the feature's position in metres,
 with no monocular scale to recover. A candidate motion's end pose keeps the features that project
 inside its image (clear of the border where ORB detects nothing), in front of the camera and not
-behind another wall. No image is rendered and
-nothing is simulated: the prediction is as good as the floor plan and the pose estimate.
+behind another wall. No image is rendered and nothing is simulated: the prediction is as good as
+the floor plan and the pose estimate.
 """
 
 from __future__ import annotations

@@ -85,7 +85,7 @@ class NavigationResult:
     :param map_fingerprint: :meth:`MapSpec.fingerprint` of the map the run drove on.
     :param settings: what else decides the run besides map, planner and seed: the env's image size,
         frames per step, actuation noise and start jitter, the start, goal and goal radius.
-    :param slam_lost_step: the step after which the tracker first reported LOST; None while it held.
+    :param slam_lost_step: the step after which the tracker first reported LOST; None if it never did.
     """
 
     map_name: str
