@@ -1,7 +1,10 @@
 """The whole pipeline at a toy scale: every stage runs for real, in this process, and the report is written."""
 
+import pytest
+
 from sb3_slamirl.artifacts import load_model
-from sb3_slamirl.io import read_json
+from sb3_slamirl.errors import SettingsMismatchError
+from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.navigation.certify import certify
 from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import Profile, Reproduction
@@ -60,6 +63,19 @@ def test_reproduce_runs_every_stage_then_reuses_them(tmp_path):
     assert set(first) == {"collect", "expert", "irl", "evaluate", "navigate"} and min(first.values()) > 0
     assert again.compute_seconds == first
     assert f"collect {first['collect']:.0f}" in (tmp_path / "report.md").read_text()
+    # A finished run made by another version's planner is not this reproduction's: refused before any stage runs.
+    rich_path = tmp_path / "navigate" / "map2_irl-rich_seed0.json"
+    stale = read_json(rich_path)
+    write_json(rich_path, {**stale, "settings": {**stale["settings"], "min_overlap": 45}})
+    stamp = (tmp_path / "report.md").stat().st_mtime_ns
+    with pytest.raises(
+        SettingsMismatchError, match=r"map2_irl-rich_seed0\.json .*min_overlap 45 vs 35.*delete those runs"
+    ):
+        Reproduction(tmp_path, TINY, workers=1, label="tiny", certify_dir=None).run()
+    assert (
+        read_json(rich_path)["settings"]["min_overlap"] == 45 and (tmp_path / "report.md").stat().st_mtime_ns == stamp
+    )
+    write_json(rich_path, stale)
     # What reproduce reuses, it loads: a truncated model is learnt again rather than crashing a later stage.
     model = tmp_path / "expert" / "expert.zip"
     model.write_bytes(model.read_bytes()[:200])

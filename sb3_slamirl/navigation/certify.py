@@ -22,7 +22,6 @@ import numpy as np
 from scipy.stats import binomtest
 
 from sb3_slamirl.envs import PAPER_MAPS
-from sb3_slamirl.errors import SettingsMismatchError, settings_mismatch
 from sb3_slamirl.io import atomic_path, read_json, readable, write_json
 
 CERTIFY_PLANNERS = ("oracle", "regular")
@@ -104,30 +103,6 @@ def _run_settings(env_kwargs: dict[str, Any] | None, actuation_noise: float) -> 
     return settings
 
 
-def _check_reusable(path: Path, fingerprint: str, settings: dict[str, Any]) -> None:
-    """Refuse to resume over a run made on another map or with other settings: its result is not this run's.
-
-    :raises SettingsMismatchError: naming what differs, before any run starts.
-    """
-    result = read_json(path, "navigation result")
-    hint = f"certify into another --out, or delete {path.parent} to run them all again"
-    if "settings" not in result or "map_fingerprint" not in result:
-        raise SettingsMismatchError(
-            f"the finished run {path} records no map fingerprint or settings (an older version wrote it), "
-            f"so it cannot be checked against this certification; {hint}"
-        )
-    recorded = {"map_fingerprint": result.get("map_fingerprint"), **result.get("settings", {})}
-    wanted = {"map_fingerprint": fingerprint, **settings}
-    if any(recorded.get(k) != v for k, v in wanted.items()):
-        raise settings_mismatch(
-            f"the finished run {path}",
-            {k: recorded.get(k) for k in wanted},
-            "this certification",
-            wanted,
-            hint=hint,
-        )
-
-
 def certify(
     maps: list[str] | tuple[str, ...] = PAPER_MAPS,
     runs: int = 10,
@@ -157,7 +132,7 @@ def certify(
 
     from sb3_slamirl.envs.maps import load_map_spec
     from sb3_slamirl.episodes import EpisodePool
-    from sb3_slamirl.navigation.run import navigation_job
+    from sb3_slamirl.navigation.run import check_reusable_run, navigation_job
 
     if int(runs) != runs or runs < 1:
         raise ValueError(f"runs must be a positive integer, got {runs!r}")
@@ -178,7 +153,8 @@ def certify(
                 path = out / "runs" / f"{spec.name}_{planner}_seed{s}.json"
                 paths.append(path)
                 if readable(path):
-                    _check_reusable(path, spec.fingerprint(), expected)
+                    hint = f"certify into another --out, or delete {path.parent} to run them all again"
+                    check_reusable_run(path, spec.fingerprint(), expected, hint)
                 else:
                     options = {"env_kwargs": dict(env_kwargs or {}), "actuation_noise": float(actuation_noise)}
                     jobs.append((str(path), str(source), planner, s, None, options))

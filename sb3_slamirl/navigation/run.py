@@ -36,8 +36,8 @@ import numpy as np
 from sb3_slamirl.artifacts import DEFAULT_DATA, LEARNT_PLANNERS, collection_config, load_model, load_threshold
 from sb3_slamirl.envs import load_map_spec, make_env
 from sb3_slamirl.episodes import cached_model
-from sb3_slamirl.errors import TrackerInitError
-from sb3_slamirl.io import write_json
+from sb3_slamirl.errors import SettingsMismatchError, TrackerInitError, settings_mismatch
+from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
 from sb3_slamirl.navigation.planners import (
@@ -406,6 +406,30 @@ def default_run_settings(width: int, height: int, frames_per_step: int) -> dict[
         defaults["goal_radius"],
         defaults["arrival_radius"],
     )
+
+
+def check_reusable_run(path: Path, fingerprint: str, settings: dict[str, Any], hint: str) -> None:
+    """Refuse to resume over a finished run made on another map or with other settings: its result is not
+    the run that would be made now.
+
+    :param path: the finished run's JSON result.
+    :param fingerprint: :meth:`MapSpec.fingerprint` of the map the run would drive on.
+    :param settings: the recorded ``settings`` the run would have (only these keys are compared).
+    :param hint: what to do about a mismatch.
+    :raises SettingsMismatchError: naming what differs.
+    """
+    result = read_json(path, "navigation result")
+    if "settings" not in result or "map_fingerprint" not in result:
+        raise SettingsMismatchError(
+            f"the finished run {path} records no map fingerprint or settings (an older version wrote it), "
+            f"so it cannot be checked against this run; {hint}"
+        )
+    recorded = {"map_fingerprint": result.get("map_fingerprint"), **result.get("settings", {})}
+    wanted = {"map_fingerprint": fingerprint, **settings}
+    if any(recorded.get(k) != v for k, v in wanted.items()):
+        raise settings_mismatch(
+            f"the finished run {path}", {k: recorded.get(k) for k in wanted}, "this run", wanted, hint=hint
+        )
 
 
 def navigation_job(
