@@ -61,12 +61,14 @@ class TableOneDiscretizer:
     """
 
     n_actions = 2 * N_TURN_BINS
+    n_states = N_STATE_BINS
+    # What a model saved before the cap could be fitted (issue 14) reads: it binned with the paper's 600.
+    fov_cap = FOV_CAP
 
     def __init__(self, fov_cap: int = FOV_CAP) -> None:
         if isinstance(fov_cap, bool) or int(fov_cap) != fov_cap or not N_STATE_BINS <= fov_cap <= FOV_CAP:
             raise ValueError(f"fov_cap must be an integer in [{N_STATE_BINS}, {FOV_CAP}], got {fov_cap!r}")
         self.fov_cap = int(fov_cap)
-        self.n_states = N_STATE_BINS
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(fov_cap={self.fov_cap})"

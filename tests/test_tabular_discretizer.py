@@ -74,6 +74,18 @@ def test_a_fitted_cap_narrows_the_bins():
         fit_fov_cap([np.nan])
 
 
+def test_a_discretizer_saved_before_fitted_caps_loads_with_the_papers_bins():
+    import pickle
+
+    old = TableOneDiscretizer(120)
+    del old.fov_cap  # what a model saved before issue 14 holds: no attributes, the bins of 600
+    assert vars(old) == {}
+    loaded = pickle.loads(pickle.dumps(old))
+    assert loaded.fov_cap == 600 and loaded.state(np.array([45 / 600, 0.0])) == D.state(np.array([45 / 600, 0.0]))
+    fitted = pickle.loads(pickle.dumps(TableOneDiscretizer(120)))
+    assert fitted.fov_cap == 120  # a saved cap is kept
+
+
 def test_rich_state_tells_apart_what_delta_fov_alone_cannot():
     rich = RichDiscretizer(inlier_edges=[60, 150])
     assert rich.n_states == 3 * 2 * 7 and rich.n_actions == 2 * 7
