@@ -36,7 +36,6 @@ from sb3_slamirl.io import read_json, readable, write_json
 from sb3_slamirl.irl.rich import write_rich_model
 from sb3_slamirl.irl.run import IRLRunConfig, run_irl
 from sb3_slamirl.navigation.certify import DEFAULT_OUT as CERTIFY_OUT
-from sb3_slamirl.navigation.planners import MIN_OVERLAP, RISK_WEIGHT
 from sb3_slamirl.navigation.run import (
     PLANNERS,
     START_JITTER,
@@ -47,6 +46,7 @@ from sb3_slamirl.navigation.run import (
 )
 
 NAV_MAPS = PAPER_MAPS
+_NavigationPlan = tuple[list[tuple[str, str, int]], list[Path], dict[str, dict[str, Any]], dict[str, str]]
 
 
 def _loads(load: Callable[[], Any]) -> bool:
@@ -306,28 +306,27 @@ class Reproduction:
     def _irl_model(self) -> Path:
         return Path(read_json(self.irl_dir / "summary.json", "IRL summary")["best_model"])
 
-    def _navigation_plan(self) -> tuple[list[tuple[str, str, int]], list[Path], dict[str, Any], dict[str, str]]:
-        """Every (map, planner, seed) run, its result's path, the settings a run records now, and each
-        map's fingerprint."""
+    def _navigation_plan(self) -> _NavigationPlan:
+        """Every (map, planner, seed) run, its result's path, the settings each planner's run records now,
+        and each map's fingerprint."""
         p = self.profile
         runs = [(m, planner, s) for m in p.nav_maps for planner in PLANNERS for s in range(p.nav_runs)]
         paths = [self.nav_dir / f"{m}_{planner}_seed{s}.json" for m, planner, s in runs]
-        expected = default_run_settings(**collection_env_settings(self.data_dir))
+        camera = collection_env_settings(self.data_dir)
+        expected = {planner: default_run_settings(**camera, planner=planner) for planner in PLANNERS}
         return runs, paths, expected, {m: make_map(m).fingerprint() for m in p.nav_maps}
 
-    def _check_finished_runs(self) -> None:
-        """Refuse a finished navigation run that is not the run this reproduction would make: another map,
-        other env settings, or a SLAM-safe planner's other defaults (they change between versions).
+    def _check_finished_runs(self, plan: _NavigationPlan) -> None:
+        """Refuse a finished navigation run of ``plan`` that is not the run this reproduction would make:
+        another map, other env settings, or a SLAM-safe planner's other defaults (they change between versions).
 
         :raises SettingsMismatchError: naming the run and what differs.
         """
-        runs, paths, expected, fingerprints = self._navigation_plan()
-        slam_safe = {**expected, "min_overlap": MIN_OVERLAP, "risk_weight": RISK_WEIGHT}
+        runs, paths, expected, fingerprints = plan
         hint = f"delete those runs from {self.nav_dir} to run them again, or reproduce into another --out"
         for (map_name, planner, _), path in zip(runs, paths):
             if readable(path):
-                settings = slam_safe if planner in LEARNT_PLANNERS else expected
-                check_reusable_run(path, fingerprints[map_name], settings, hint)
+                check_reusable_run(path, fingerprints[map_name], expected[planner], hint)
 
     def navigate(self) -> list[dict[str, Any]]:
         """Every (map, planner, seed) run; a run whose JSON result exists is reused (:meth:`_check_finished_runs`
@@ -338,14 +337,16 @@ class Reproduction:
         from tqdm import tqdm
 
         start = time.perf_counter()
-        self._check_finished_runs()
-        runs, paths, expected, fingerprints = self._navigation_plan()
+        plan = self._navigation_plan()
+        self._check_finished_runs(plan)
+        runs, paths, expected, fingerprints = plan
         todo = [i for i, path in enumerate(paths) if not readable(path)]
         # The oracle's runs depend on the map and the seed alone: take them from a certification of the same maps.
         certified = [
             i
             for i in todo
-            if runs[i][1] == "oracle" and self._reuse_certified(*runs[i], paths[i], fingerprints[runs[i][0]], expected)
+            if runs[i][1] == "oracle"
+            and self._reuse_certified(*runs[i], paths[i], fingerprints[runs[i][0]], expected["oracle"])
         ]
         todo = [i for i in todo if i not in certified]
         if certified:
@@ -402,7 +403,7 @@ class Reproduction:
         """Run every stage; return the navigation results, for :func:`sb3_slamirl.report.write_report`."""
         start = time.perf_counter()
         if self.nav_dir.is_dir() and collection_env_settings(self.data_dir):
-            self._check_finished_runs()  # a resumed reproduction: before anything is written or run
+            self._check_finished_runs(self._navigation_plan())  # a resumed reproduction: before anything runs
         self.out.mkdir(parents=True, exist_ok=True)
         write_json(self.out / "profile.json", asdict(self.profile))
         self._load_compute_seconds()

@@ -196,11 +196,8 @@ def run(args: argparse.Namespace) -> int:
         return refuse("navigate", err)
     if args.runs > 1:
         minutes = (time.perf_counter() - start) / 60.0
-        lost = (
-            ""
-            if not args.past_slam_loss
-            else f" (SLAM lost on the way in {sum(r.slam_lost_step is not None for r in results)})"
-        )
+        n_lost = sum(r.slam_lost_step is not None for r in results)
+        lost = f" (SLAM lost on the way in {n_lost})" if args.past_slam_loss else ""
         print(
             f"{sum(r.success for r in results)}/{len(results)} runs succeeded{lost}; "
             f"{len(results) / minutes:.1f} navigation runs per minute"

@@ -146,6 +146,7 @@ def certify(
     specs = [load_map_spec(m) for m in maps]  # every map is checked before any run starts
     expected = _run_settings(env_kwargs, actuation_noise)
     out = Path(out)
+    hint = f"certify into another --out, or delete {out / 'runs'} to run them all again"
     jobs, paths = [], []
     for source, spec in zip(maps, specs):
         for planner in planners:
@@ -153,7 +154,6 @@ def certify(
                 path = out / "runs" / f"{spec.name}_{planner}_seed{s}.json"
                 paths.append(path)
                 if readable(path):
-                    hint = f"certify into another --out, or delete {path.parent} to run them all again"
                     check_reusable_run(path, spec.fingerprint(), expected, hint)
                 else:
                     options = {"env_kwargs": dict(env_kwargs or {}), "actuation_noise": float(actuation_noise)}

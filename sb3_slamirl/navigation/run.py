@@ -355,11 +355,7 @@ def navigate(
             ),
             "max_steps": max_steps,
             # Only the SLAM-safe planners have these: the regular and oracle runs of a certification stay valid.
-            **(
-                {"min_overlap": nav.min_overlap, "risk_weight": nav.risk_weight}
-                if isinstance(nav, SlamSafePlanner)
-                else {}
-            ),
+            **(slam_safe_settings(nav.min_overlap, nav.risk_weight) if isinstance(nav, SlamSafePlanner) else {}),
             # Recorded only off its default, for the same reason: a run past SLAM loss is another experiment.
             **({} if end_on_slam_loss else {"end_on_slam_loss": False}),
         },
@@ -392,10 +388,17 @@ def run_settings(
     }
 
 
-def default_run_settings(width: int, height: int, frames_per_step: int) -> dict[str, Any]:
-    """The :func:`run_settings` of a :func:`navigate` call on these env settings with every other default."""
+def slam_safe_settings(min_overlap: int, risk_weight: float) -> dict[str, Any]:
+    """What a SLAM-safe run records besides :func:`run_settings`: its planner's covisibility margin and
+    price of Q's risk."""
+    return {"min_overlap": int(min_overlap), "risk_weight": float(risk_weight)}
+
+
+def default_run_settings(width: int, height: int, frames_per_step: int, planner: str = "regular") -> dict[str, Any]:
+    """The settings a :func:`navigate` call of ``planner`` on these env settings records with every other
+    default: :func:`run_settings`, and for a SLAM-safe planner its :func:`slam_safe_settings`."""
     defaults = {name: p.default for name, p in inspect.signature(navigate).parameters.items()}
-    return run_settings(
+    settings = run_settings(
         width,
         height,
         frames_per_step,
@@ -406,6 +409,9 @@ def default_run_settings(width: int, height: int, frames_per_step: int) -> dict[
         defaults["goal_radius"],
         defaults["arrival_radius"],
     )
+    if planner in LEARNT_PLANNERS:
+        settings.update(slam_safe_settings(defaults["min_overlap"], defaults["risk_weight"]))
+    return settings
 
 
 def check_reusable_run(path: Path, fingerprint: str, settings: dict[str, Any], hint: str) -> None:
