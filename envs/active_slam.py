@@ -222,6 +222,11 @@ class ActiveSlamEnv(gym.Env):
         """The tracker's result on the last frame: what the robot's own SLAM reports (keypoints, inliers)."""
         return self._result
 
+    @property
+    def camera_image(self) -> np.ndarray:
+        """The camera image of the last frame, uint8 ``(height, width, 3)`` RGB: what the robot sees (a copy)."""
+        return self._frame.copy()
+
     decode_action = staticmethod(decode_action)
     encode_action = staticmethod(encode_action)
 

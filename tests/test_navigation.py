@@ -306,6 +306,7 @@ def test_oracle_gets_through_where_the_regular_planner_loses_the_tracker() -> No
     assert regular.reason == "SLAM lost" and regular.steps == 1  # its sharp turn faces the plain walls
     oracle = navigate(_plain_corner(), "oracle", seed=0, max_steps=3, **exact)
     assert oracle.reason == "step cap" and oracle.steps == 3 and oracle.n_simulations >= 3
+    assert "pose_source" not in oracle.settings  # it drives on the truth: its certified runs serve every pose source
     assert oracle.final_distance_m < regular.final_distance_m
 
 
@@ -314,6 +315,7 @@ def test_a_run_past_slam_loss_drives_on_and_says_when_tracking_was_lost() -> Non
     ended = navigate(_plain_corner(), "regular", seed=0, max_steps=3, **exact)
     assert ended.reason == "SLAM lost" and ended.slam_lost_step == ended.steps == 1
     assert "end_on_slam_loss" not in ended.settings  # the default: certified runs keep their settings
+    assert ended.settings["pose_source"] == "floorplan"  # a robot's runs say what they drove on
     past = navigate(_plain_corner(), "regular", seed=0, max_steps=3, end_on_slam_loss=False, **exact)
     assert past.steps == 3 and past.reason == "step cap" and past.slam_lost_step == 1
     assert past.settings["end_on_slam_loss"] is False

@@ -87,9 +87,9 @@ def certification_markdown(rows: list[dict[str, Any]]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _run_settings(env_kwargs: dict[str, Any] | None, actuation_noise: float) -> dict[str, Any]:
-    """The settings every run of this certification records (``NavigationResult.settings``, less its step cap),
-    built as :func:`~sb3_slamirl.navigation.run.navigate` builds its env: the env's defaults, then
+def _run_settings(env_kwargs: dict[str, Any] | None, actuation_noise: float, planner: str) -> dict[str, Any]:
+    """The settings every run of ``planner`` in this certification records (``NavigationResult.settings``,
+    less its step cap), built as :func:`~sb3_slamirl.navigation.run.navigate` builds its env: the env's defaults, then
     the default collection's camera settings, then ``env_kwargs``."""
     from sb3_slamirl.envs.active_slam import ActiveSlamEnv
     from sb3_slamirl.navigation.run import CAMERA_SETTINGS, collection_env_settings, default_run_settings
@@ -97,7 +97,7 @@ def _run_settings(env_kwargs: dict[str, Any] | None, actuation_noise: float) -> 
     defaults = {k: p.default for k, p in inspect.signature(ActiveSlamEnv).parameters.items() if k in CAMERA_SETTINGS}
     given = dict(env_kwargs or {})
     camera = {**defaults, **collection_env_settings(None), **{k: v for k, v in given.items() if k in CAMERA_SETTINGS}}
-    settings = {**default_run_settings(**camera), "actuation_noise": float(actuation_noise)}
+    settings = {**default_run_settings(**camera, planner=planner), "actuation_noise": float(actuation_noise)}
     if "start_jitter" in given:
         settings["start_jitter"] = [float(v) for v in given["start_jitter"]]
     return settings
@@ -144,7 +144,7 @@ def certify(
     if not maps:
         raise ValueError("no maps to certify")
     specs = [load_map_spec(m) for m in maps]  # every map is checked before any run starts
-    expected = _run_settings(env_kwargs, actuation_noise)
+    expected = {planner: _run_settings(env_kwargs, actuation_noise, planner) for planner in planners}
     out = Path(out)
     hint = f"certify into another --out, or delete {out / 'runs'} to run them all again"
     jobs, paths = [], []
@@ -154,7 +154,7 @@ def certify(
                 path = out / "runs" / f"{spec.name}_{planner}_seed{s}.json"
                 paths.append(path)
                 if readable(path):
-                    check_reusable_run(path, spec.fingerprint(), expected, hint)
+                    check_reusable_run(path, spec.fingerprint(), expected[planner], hint)
                 else:
                     options = {"env_kwargs": dict(env_kwargs or {}), "actuation_noise": float(actuation_noise)}
                     jobs.append((str(path), str(source), planner, s, None, options))

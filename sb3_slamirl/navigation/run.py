@@ -2,11 +2,13 @@
 
 The robot starts near the map's named start (moved by up to :data:`START_JITTER` by the run's
 seed, so that runs differ), plans a global path on the floor plan and follows it on its own pose
-estimate (odometry by default, the tracker's estimate when asked). The ``rl`` and ``irl`` planners
-gate every action by the expert's or the IRL agent's Q (``irl-rich``: the IRL reward over a richer
-state, :mod:`sb3_slamirl.irl.rich`). The ``oracle`` planner is Table 3's upper
-bound, not a robot's planner: it drives on the true pose and simulates its candidate motions on
-env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`). Ground truth referees the run:
+estimate: by default odometry corrected against the floor plan by where the camera sees the walls
+meet the floor (:mod:`sb3_slamirl.navigation.localisation`); or odometry alone; or the tracker's
+estimate. The ``rl`` and ``irl`` planners gate every action by the expert's or the IRL agent's Q
+(``irl-rich``: the IRL reward over a richer state, :mod:`sb3_slamirl.irl.rich`). The ``oracle``
+planner is Table 3's upper bound, not a robot's planner: it drives on the true pose and simulates
+its candidate motions on env snapshots (:class:`~sb3_slamirl.navigation.planners.OraclePlanner`).
+Ground truth referees the run:
 
 - ``goal reached``: the true position came within ``goal_radius`` of the goal (success);
 - ``SLAM lost``: the tracker reported LOST first;
@@ -40,6 +42,7 @@ from sb3_slamirl.errors import SettingsMismatchError, TrackerInitError, settings
 from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
 from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_pose
+from sb3_slamirl.navigation.localisation import FloorPlanLocaliser
 from sb3_slamirl.navigation.planners import (
     ARRIVAL_RADIUS,
     MIN_OVERLAP,
@@ -54,7 +57,10 @@ PLANNERS = ("regular", "rl", "irl", "irl-rich", "oracle")
 START_JITTER = (0.3, 10.0)
 """(metres, degrees): run ``k`` starts from the named start moved by up to this much in x, y and heading,
 drawn from its seed."""
-POSE_SOURCES = ("odometry", "tracker")
+POSE_SOURCES = ("floorplan", "odometry", "tracker")
+"""What a robot planner drives on: odometry corrected by the camera's view of the walls against the floor plan
+(:class:`~sb3_slamirl.navigation.localisation.FloorPlanLocaliser`), odometry alone, or the tracker's pose
+aligned to odometry (:class:`~sb3_slamirl.navigation.follower.TrackerPose`)."""
 CAMERA_SETTINGS = ("width", "height", "frames_per_step")
 """Env settings taken from the collection's ``config.json``, so that Q meets the ΔFOV statistics it was learnt on."""
 
@@ -138,7 +144,7 @@ def navigate(
     arrival_radius: float = ARRIVAL_RADIUS,
     max_steps: int | None = None,
     patience: int = 20,
-    pose_source: str = "odometry",
+    pose_source: str = "floorplan",
     actuation_noise: float = 0.05,
     record: str | Path | None = None,
     env_kwargs: dict[str, Any] | None = None,
@@ -166,7 +172,7 @@ def navigate(
         most ``goal_radius``; the oracle, driving on the truth, aims for ``goal_radius``).
     :param max_steps: step cap; None gives three times the path length in steps, plus 20.
     :param patience: steps without getting 0.25 m closer (by the estimate) before the run counts as stuck.
-    :param pose_source: ``odometry`` or ``tracker`` (the tracker's estimate aligned to odometry).
+    :param pose_source: one of :data:`POSE_SOURCES` (the oracle drives on the truth whatever it is).
     :param actuation_noise: the env's actuation noise σ.
     :param record: write a rerun recording here (and a top-down PNG beside it).
     :param env_kwargs: further ``ActiveSlamEnv`` keyword arguments (e.g. ``width``, ``height``); they
@@ -264,9 +270,12 @@ def navigate(
         if recorder is not None:
             recorder.log_path(path.points)
         tracker_pose = TrackerPose()
+        localiser = FloorPlanLocaliser.from_env(unwrapped, actuation_noise) if pose_source == "floorplan" else None
         truth = np.asarray(info["pose_gt"], dtype=float)
         # The oracle drives on the truth; every other planner on what the robot has.
         belief = truth if planner == "oracle" or obs is None else odometry_pose(obs, start_pose)
+        if localiser is not None:
+            localiser.reset(belief)
         traj_gt, traj_belief = [tuple(truth[:2])], [tuple(belief[:2])]
         n_replans_logged, decision_time = 0, 0.0
         while obs is not None and steps < max_steps:
@@ -294,6 +303,8 @@ def navigate(
                 belief = odometry_pose(obs, start_pose)
                 if pose_source == "tracker":
                     belief = tracker_pose.update(info["T_wc_est"], belief)
+                elif localiser is not None:
+                    belief = localiser.update(belief, unwrapped.camera_image)
             traj_gt.append(tuple(truth[:2]))
             traj_belief.append(tuple(belief[:2]))
             if terminated and slam_lost_step is None:
@@ -354,6 +365,7 @@ def navigate(
                 arrival_radius,
             ),
             "max_steps": max_steps,
+            **pose_settings(planner, pose_source),
             # Only the SLAM-safe planners have these: the regular and oracle runs of a certification stay valid.
             **(slam_safe_settings(nav.min_overlap, nav.risk_weight) if isinstance(nav, SlamSafePlanner) else {}),
             # Recorded only off its default, for the same reason: a run past SLAM loss is another experiment.
@@ -388,6 +400,12 @@ def run_settings(
     }
 
 
+def pose_settings(planner: str, pose_source: str) -> dict[str, Any]:
+    """What a run of ``planner`` records of its pose source: nothing for the oracle, which drives on the truth
+    (so its certified runs serve every pose source)."""
+    return {} if planner == "oracle" else {"pose_source": pose_source}
+
+
 def slam_safe_settings(min_overlap: int, risk_weight: float) -> dict[str, Any]:
     """What a SLAM-safe run records besides :func:`run_settings`: its planner's covisibility margin and
     price of Q's risk."""
@@ -409,6 +427,7 @@ def default_run_settings(width: int, height: int, frames_per_step: int, planner:
         defaults["goal_radius"],
         defaults["arrival_radius"],
     )
+    settings.update(pose_settings(planner, defaults["pose_source"]))
     if planner in LEARNT_PLANNERS:
         settings.update(slam_safe_settings(defaults["min_overlap"], defaults["risk_weight"]))
     return settings

@@ -1,0 +1,310 @@
+"""Floor-plan localisation from where the floor meets the walls in the camera image.
+
+Odometry drifts: the actuation noise of every step adds up, and near the goal a drifted robot stops
+short or shuttles beside it (docs/navigation.md). A ground robot with a camera at a known height
+can measure how far the walls are without stereo: a wall's foot is a line on the floor, so in image
+column ``u`` it meets the floor at row ``v = c_y + f_y h / z``, with ``z`` the depth of the wall
+along the optical axis. The floor plan predicts that row for any pose by casting each column's ray
+at its walls (:class:`FloorBoundaryModel`), and the image says how well it fits: the wall's foot is
+an intensity edge across the rows.
+
+:class:`FloorPlanLocaliser` keeps a Gaussian belief over ``(x, y, yaw)``. Each step it moves the
+belief by the odometry's increment and widens it by the actuation noise model; then it weighs a
+grid of poses around the prediction by the prior times ``exp(score / temperature)`` and takes their
+mean and covariance. Where the fit is flat (a long corridor seen end-on) the prior keeps the pose.
+
+A textured floor's lines are lines on the floor as well, and one image cannot tell them from a
+wall's foot. So only columns whose floor, from the robot to the wall, is low-texture on the floor
+plan (:attr:`~sb3_slamirl.envs.textures.TextureInfo.low_texture`) are measured; without enough of
+them the step runs on odometry alone.
+
+It uses what a robot has: its camera image, its odometry and its noise model, the floor plan and
+its start pose; no ground truth.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from sb3_slamirl.envs.map_spec import MapSpec
+from sb3_slamirl.envs.textures import TEXTURES
+
+TEMPERATURE = 3.0
+"""Score units per unit of log-likelihood. The score sums, over the measured columns, the image's
+vertical edge strength at the predicted wall foot, in units of the image's mean edge strength."""
+MIN_COLUMNS = 8
+"""Fewest measured columns (of :attr:`FloorBoundaryModel.columns`) that update the belief."""
+_RAY_SAMPLES = 12  # points along each column's ray where the floor plan's floor texture is checked
+_GRID_SIGMAS = 2.5  # the pose grid spans this many standard deviations of the prediction per axis
+_COVARIANCE_FLOOR = 0.02  # share of the prediction's covariance kept: the grid cannot resolve finer
+
+
+def _wrap(angle: np.ndarray | float) -> np.ndarray | float:
+    return np.remainder(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
+
+
+def wall_faces(map_spec: MapSpec) -> tuple[np.ndarray, np.ndarray]:
+    """The four faces of every wall's footprint (a ``thickness``-wide rectangle) as segments.
+
+    :return: ``(starts, ends)``, each ``(n_faces, 2)`` in metres.
+    """
+    starts, ends = [], []
+    for wall in map_spec.walls:
+        a, b = np.asarray(wall.start, dtype=float), np.asarray(wall.end, dtype=float)
+        along = (b - a) / np.linalg.norm(b - a) * wall.thickness / 2
+        across = np.array([-along[1], along[0]])
+        corners = [a - along + across, b + along + across, b + along - across, a - along - across]
+        for i in range(4):
+            starts.append(corners[i])
+            ends.append(corners[(i + 1) % 4])
+    return np.array(starts).reshape(-1, 2), np.array(ends).reshape(-1, 2)
+
+
+class FloorBoundaryModel:
+    """Where the floor plan puts the walls' foot in the image, and how well an image agrees.
+
+    :param map_spec: the floor plan.
+    :param camera_matrix: the camera's 3×3 intrinsics (OpenCV convention, no lens distortion).
+    :param width: image width, pixels.
+    :param height: image height, pixels.
+    :param camera_height: camera height above the floor, metres (a level camera).
+    :param n_columns: image columns measured, evenly spread.
+    :param edge_sigma: vertical blur of the edge image, pixels: how far off a predicted row may be and still score.
+    """
+
+    def __init__(
+        self,
+        map_spec: MapSpec,
+        camera_matrix: np.ndarray,
+        width: int,
+        height: int,
+        camera_height: float,
+        n_columns: int = 80,
+        edge_sigma: float = 2.0,
+    ) -> None:
+        if not map_spec.walls:
+            raise ValueError(f"map {map_spec.name!r} has no walls: a floor boundary needs some")
+        K = np.asarray(camera_matrix, dtype=float)
+        if K.shape != (3, 3) or not np.isfinite(K).all():
+            raise ValueError(f"camera_matrix must be a finite 3x3 matrix, got shape {K.shape}")
+        if not camera_height > 0:
+            raise ValueError(f"camera_height must be > 0 metres, got {camera_height}")
+        self.camera_matrix, self.width, self.height = K, int(width), int(height)
+        self.camera_height = float(camera_height)
+        self.edge_sigma = float(edge_sigma)
+        self._starts, self._ends = wall_faces(map_spec)
+        self.columns = np.round(np.linspace(4, self.width - 5, n_columns)).astype(int)
+        # Bearing of each column's ray, positive to the right of the optical axis (image u grows rightwards).
+        self.bearings = np.arctan((self.columns - K[0, 2]) / K[0, 0])
+        self._floor_plain = TEXTURES[map_spec.floor_texture].low_texture if map_spec.floor_texture else True
+        self._patches = [(patch.bounds, TEXTURES[patch.texture].low_texture) for patch in map_spec.floor_patches]
+
+    def ranges(self, poses: np.ndarray) -> np.ndarray:
+        """Distance along each column's ray to the nearest wall face, ``inf`` where none is hit.
+
+        :param poses: ``(n, 3)`` robot poses ``(x, y, yaw_rad)``.
+        :return: ``(n, n_columns)`` metres.
+        """
+        poses = np.asarray(poses, dtype=float)
+        angle = poses[:, 2:3] - self.bearings[None]
+        dx, dy = np.cos(angle)[..., None], np.sin(angle)[..., None]
+        ex, ey = (self._ends - self._starts).T
+        wx = self._starts[:, 0] - poses[:, 0, None, None]
+        wy = self._starts[:, 1] - poses[:, 1, None, None]
+        cross = dx * ey - dy * ex
+        parallel = np.abs(cross) < 1e-12
+        cross = np.where(parallel, 1.0, cross)
+        t = (wx * ey - wy * ex) / cross  # along the ray
+        s = (wx * dy - wy * dx) / cross  # along the face
+        hit = ~parallel & (t > 1e-3) & (s >= 0.0) & (s <= 1.0)
+        return np.where(hit, t, np.inf).min(-1)
+
+    def rows(self, poses: np.ndarray) -> np.ndarray:
+        """Image row of the walls' foot in each column, ``c_y`` (the horizon) where no wall is hit.
+
+        :param poses: ``(n, 3)`` robot poses.
+        :return: ``(n, n_columns)`` rows (may lie below the image for a near wall).
+        """
+        depth = self.ranges(poses) * np.cos(self.bearings)[None]
+        K = self.camera_matrix
+        return K[1, 2] + K[1, 1] * self.camera_height / depth
+
+    def plain_floor_columns(self, pose: np.ndarray) -> np.ndarray:
+        """Which columns see, from ``pose``, a wall across low-texture floor only (where a floor line is a wall's foot).
+
+        :param pose: ``(x, y, yaw_rad)``.
+        :return: ``(n_columns,)`` bool.
+        """
+        pose = np.asarray(pose, dtype=float)
+        reach = self.ranges(pose[None])[0]
+        hit = np.isfinite(reach)
+        angle = pose[2] - self.bearings
+        fractions = np.linspace(0.05, 1.0, _RAY_SAMPLES)[:, None]
+        x = pose[0] + fractions * np.where(hit, reach, 0.0) * np.cos(angle)
+        y = pose[1] + fractions * np.where(hit, reach, 0.0) * np.sin(angle)
+        plain = np.full(x.shape, self._floor_plain)
+        for (x0, x1, y0, y1), patch_plain in self._patches:  # later patches lie on top, as rendered
+            plain = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), patch_plain, plain)
+        return hit & plain.all(0)
+
+    def edges(self, image: np.ndarray) -> np.ndarray:
+        """The image's vertical intensity edges, blurred across rows, in units of their mean.
+
+        :param image: uint8 ``(height, width, 3)`` RGB.
+        """
+        image = np.asarray(image)
+        if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
+            raise ValueError(
+                f"image must be uint8 of shape {(self.height, self.width, 3)}, got {image.dtype} {image.shape}"
+            )
+        grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
+        strength = np.abs(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+        strength = cv2.GaussianBlur(strength, (0, 0), sigmaX=0.1, sigmaY=self.edge_sigma)
+        return strength / (float(strength.mean()) + 1e-6)
+
+    def score(self, edges: np.ndarray, poses: np.ndarray, columns: np.ndarray) -> np.ndarray:
+        """Sum over ``columns`` of the edge strength at each pose's predicted wall foot.
+
+        A column whose foot falls outside the image below the horizon scores nothing.
+
+        :param edges: :meth:`edges` of the image.
+        :param poses: ``(n, 3)`` candidate poses.
+        :param columns: ``(n_columns,)`` bool, the columns measured.
+        :return: ``(n,)`` scores.
+        """
+        v = self.rows(poses)
+        inside = (v > self.camera_matrix[1, 2] + 2) & (v < self.height - 2) & columns[None]
+        v = np.clip(v, 0.0, self.height - 2.0)
+        v0 = v.astype(int)
+        frac = v - v0
+        u = np.broadcast_to(self.columns, v.shape)
+        value = edges[v0, u] * (1.0 - frac) + edges[v0 + 1, u] * frac
+        return np.where(inside, value, 0.0).sum(1)
+
+
+@dataclass
+class LocaliserStep:
+    """What one :meth:`FloorPlanLocaliser.update` did.
+
+    :param measured_columns: image columns that measured the wall's foot (0: odometry only).
+    :param correction_m: how far the measurement moved the odometry prediction, metres.
+    """
+
+    measured_columns: int
+    correction_m: float
+
+
+class FloorPlanLocaliser:
+    """A Gaussian pose belief, moved by odometry and corrected by :class:`FloorBoundaryModel`.
+
+    :param model: the measurement model.
+    :param actuation_noise: σ of the env's actuation noise (a step's length and turn are off by this
+        fraction, plus ``2σ`` degrees of turn), which the robot's odometry noise model knows.
+    :param temperature: :data:`TEMPERATURE`.
+    :param grid: poses per axis of the grid the measurement weighs.
+    """
+
+    def __init__(
+        self,
+        model: FloorBoundaryModel,
+        actuation_noise: float = 0.05,
+        temperature: float = TEMPERATURE,
+        grid: int = 7,
+    ) -> None:
+        if not (math.isfinite(actuation_noise) and actuation_noise >= 0):
+            raise ValueError(f"actuation_noise must be finite and >= 0, got {actuation_noise}")
+        if not temperature > 0:
+            raise ValueError(f"temperature must be > 0, got {temperature}")
+        if grid < 3 or grid % 2 == 0:
+            raise ValueError(f"grid must be an odd number >= 3, got {grid}")
+        self.model = model
+        self.actuation_noise = float(actuation_noise)
+        self.temperature = float(temperature)
+        axis = np.linspace(-_GRID_SIGMAS, _GRID_SIGMAS, grid)
+        self._unit_grid = np.stack(np.meshgrid(axis, axis, axis, indexing="ij"), -1).reshape(-1, 3)
+        self.pose = np.zeros(3)
+        self.covariance = np.eye(3)
+        self._odometry = np.zeros(3)
+        self.last_step = LocaliserStep(0, 0.0)
+
+    @classmethod
+    def from_env(cls, env: object, actuation_noise: float = 0.05, **kwargs: object) -> FloorPlanLocaliser:
+        """A localiser for an ``ActiveSlamEnv`` (or a wrapper around one): its map, camera and image size.
+
+        :param env: the env.
+        :param actuation_noise: the env's actuation noise σ.
+        :param kwargs: further :class:`FloorPlanLocaliser` arguments.
+        """
+        world = getattr(env, "unwrapped", env).world
+        model = FloorBoundaryModel(world.map_spec, world.camera_matrix, world.width, world.height, world.camera_height)
+        return cls(model, actuation_noise, **kwargs)
+
+    def reset(self, pose: np.ndarray) -> None:
+        """Start at a known pose (the robot knows where it starts), which is also the odometry's origin.
+
+        :param pose: ``(x, y, yaw_rad)`` in the floor plan.
+        """
+        pose = np.asarray(pose, dtype=float)
+        if pose.shape != (3,) or not np.isfinite(pose).all():
+            raise ValueError(f"pose must be a finite (x, y, yaw) triple, got {pose!r}")
+        self.pose, self._odometry = pose.copy(), pose.copy()
+        self.covariance = np.diag([1e-4, 1e-4, math.radians(0.2) ** 2])
+        self.last_step = LocaliserStep(0, 0.0)
+
+    def update(self, odometry_pose: np.ndarray, image: np.ndarray) -> np.ndarray:
+        """Move by the odometry's increment since the last call, then correct with the image.
+
+        :param odometry_pose: the odometry's ``(x, y, yaw_rad)`` in the floor plan's frame.
+        :param image: the camera image at the end of the step, uint8 ``(height, width, 3)``.
+        :return: the belief's mean ``(x, y, yaw_rad)``.
+        """
+        odometry_pose = np.asarray(odometry_pose, dtype=float)
+        if odometry_pose.shape != (3,) or not np.isfinite(odometry_pose).all():
+            raise ValueError(f"odometry_pose must be a finite (x, y, yaw) triple, got {odometry_pose!r}")
+        edges = self.model.edges(image)
+        predicted, covariance = self._predict(odometry_pose)
+        columns = self.model.plain_floor_columns(predicted)
+        if columns.sum() < MIN_COLUMNS:
+            self.pose, self.covariance = predicted, covariance
+            self.last_step = LocaliserStep(int(columns.sum()), 0.0)
+            return self.pose.copy()
+        offsets = self._unit_grid @ np.linalg.cholesky(covariance).T
+        log_weight = -0.5 * (self._unit_grid**2).sum(1)
+        log_weight += self.model.score(edges, predicted + offsets, columns) / self.temperature
+        weight = np.exp(log_weight - log_weight.max())
+        weight /= weight.sum()
+        mean = weight @ offsets
+        spread = offsets - mean
+        self.covariance = (weight[:, None] * spread).T @ spread + _COVARIANCE_FLOOR * covariance
+        self.pose = predicted + mean
+        self.pose[2] = float(_wrap(self.pose[2]))
+        self.last_step = LocaliserStep(int(columns.sum()), float(np.hypot(mean[0], mean[1])))
+        return self.pose.copy()
+
+    def _predict(self, odometry_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The belief moved by the odometry's increment, and its covariance widened by the noise model."""
+        previous, self._odometry = self._odometry, odometry_pose.copy()
+        c, s = math.cos(previous[2]), math.sin(previous[2])
+        dx, dy = odometry_pose[:2] - previous[:2]
+        forward, left = c * dx + s * dy, -s * dx + c * dy  # the increment, in the previous odometry pose's frame
+        turn = float(_wrap(odometry_pose[2] - previous[2]))
+        yaw = self.pose[2]
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        predicted = np.array(
+            [self.pose[0] + cy * forward - sy * left, self.pose[1] + sy * forward + cy * left, _wrap(yaw + turn)]
+        )
+        # A heading error swings the whole increment; the step's own noise acts along and across it.
+        jacobian = np.array([[1.0, 0.0, -sy * forward - cy * left], [0.0, 1.0, cy * forward - sy * left], [0, 0, 1]])
+        length = math.hypot(forward, left)
+        sigma_length = self.actuation_noise * length
+        sigma_turn = self.actuation_noise * abs(turn) + math.radians(2.0 * self.actuation_noise)
+        heading = math.atan2(sy * forward + cy * left, cy * forward - sy * left) if length > 0 else yaw
+        ch, sh = math.cos(heading), math.sin(heading)
+        rotation = np.array([[ch, -sh, 0.0], [sh, ch, 0.0], [0.0, 0.0, 1.0]])
+        noise = np.diag([sigma_length**2, (0.5 * sigma_length) ** 2 + (length * sigma_turn / 2) ** 2, sigma_turn**2])
+        covariance = jacobian @ self.covariance @ jacobian.T + rotation @ noise @ rotation.T
+        return predicted, covariance
