@@ -127,7 +127,10 @@ def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe(table_one_
     row = table_one_model.q_table[0]  # a view: writing it sets the model's Q
     row[:] = -1.0
     row[20:28] = 0.5  # only backward moves turning less than 12 degrees are safe
-    planner = SlamSafePlanner(spec, (9.0, 2.0), ACTIONS, 1.0, table_one_model, fold, threshold=-0.2)
+    # Any change of turn allowed: this test is about Q's gate (the next one is about the turn rule).
+    planner = SlamSafePlanner(
+        spec, (9.0, 2.0), ACTIONS, 1.0, table_one_model, fold, threshold=-0.2, max_turn_change=54.0
+    )
     pose = np.array([3.0, 2.0, np.radians(10.0)])
     decision = planner.act(obs, pose)
     assert not decision.safe and decision.preferred != decision.action
@@ -142,6 +145,30 @@ def test_slam_safe_planner_refuses_unsafe_and_picks_best_aligned_safe(table_one_
     row[:] = 1.0
     decision = planner.act(obs, pose)
     assert decision.safe and decision.action == decision.preferred
+
+
+def test_slam_safe_planner_refuses_a_sudden_change_of_turn(table_one_model: TabularQ) -> None:
+    from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
+
+    spec = MapSpec("open", [], (0.0, 10.0, 0.0, 10.0))
+    table_one_model.q_table[0][:] = 1.0  # Q allows every motion: only the turn rule refuses
+    planner = SlamSafePlanner(spec, (2.0, 8.0), ACTIONS, 1.0, table_one_model, TableOneDiscretizer(), threshold=0.0)
+    assert planner.max_turn_change == 15.0
+    at_rest = np.zeros(14, dtype=np.float32)
+    assert planner.smooth(at_rest).all()  # before the first step the tracker's motion model is at rest
+    obs = at_rest.copy()
+    obs[OBSERVATION_NAMES.index("odom_direction")] = 1.0
+    obs[OBSERVATION_NAMES.index("odom_turn")] = -13.5 / 30.0  # the last step turned right by 13.5 degrees
+    np.testing.assert_array_equal(planner.smooth(obs), np.abs(ACTIONS.turns_deg + 13.5) <= 15.0)
+    # The goal lies far to the left: the path asks for a hard left turn, 40 degrees from the last one.
+    decision = planner.act(obs, np.array([5.0, 2.0, np.radians(60.0)]))
+    assert ACTIONS.turns_deg[decision.preferred] > 1.5 and not decision.safe
+    assert -28.5 <= ACTIONS.turns_deg[decision.action] <= 1.5
+    assert "turn changes the last by more than 15 deg" in decision.reason
+    with pytest.raises(ValueError, match="max_turn_change"):
+        SlamSafePlanner(
+            spec, (2.0, 8.0), ACTIONS, 1.0, table_one_model, TableOneDiscretizer(), threshold=0.0, max_turn_change=0
+        )
 
 
 def test_slam_safe_planner_trades_path_metres_for_q_among_safe_actions(table_one_model: TabularQ) -> None:
@@ -251,6 +278,7 @@ def test_short_real_navigation_runs(tmp_path, table_one_model: TabularQ) -> None
     assert safe.steps == 1 and safe.n_unsafe == 1 and safe.threshold == 0.0
     # What decides a SLAM-safe run is recorded with it; a regular run, which uses neither, records neither.
     assert safe.settings["min_overlap"] == 40 and safe.settings["risk_weight"] == 0.5
+    assert safe.settings["max_turn_change"] == 15.0
     assert "risk_weight" not in regular.settings and "min_overlap" not in regular.settings
 
 

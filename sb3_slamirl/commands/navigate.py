@@ -85,6 +85,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="rl, irl, irl-rich: path metres given up to take the safe action Q rates safest (0: Q only gates)",
     )
     parser.add_argument(
+        "--max-turn-change",
+        type=positive,
+        default=d["max_turn_change"],
+        help="rl, irl, irl-rich: refuse a step whose turn differs from the last step's by more degrees (54: any)",
+    )
+    parser.add_argument(
         "--past-slam-loss",
         action="store_true",
         help="a lost tracker does not end the run: the robot drives on, on odometry (with --planner regular: "
@@ -163,6 +169,7 @@ def run(args: argparse.Namespace) -> int:
             "arrival_radius": args.arrival_radius,
             "min_overlap": args.min_overlap,
             "risk_weight": args.risk_weight,
+            "max_turn_change": args.max_turn_change,
             "end_on_slam_loss": not args.past_slam_loss,
             "max_steps": args.max_steps,
             "pose_source": args.pose,

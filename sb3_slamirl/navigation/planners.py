@@ -39,11 +39,20 @@ a margin over the 30 the tracker needs, since the prediction does not see the fe
 past. 45 (the oracle's ``min_inliers``) while the prediction counted features in ORB's image border;
 with the border excluded, 35. Chosen on seeds 100–139, not the evaluation's 0–19 (docs/navigation.md)."""
 
+MAX_TURN_CHANGE_DEG = 15.0
+"""A SLAM-safe planner refuses an action whose turn differs from the last step's by more than this, degrees.
+The tracker predicts each frame's pose by constant velocity, so a step that turns Δ° more than the last
+puts the first frame's prediction Δ/4° off (4 frames a step): beyond 13° that is more than its 16 px
+search window at 320 px. In the full profile's logged transitions, with at least 100 inliers before the
+step, a change of turn under 15° lost the tracker in at most 0.8 % of the steps of each 5° bin, 15–20°
+in 4.7 %, 20–30° in 22 %. 15 was checked on seeds 100–139, not the evaluation's 0–19 (docs/navigation.md)."""
+
 RISK_WEIGHT = 1.0
 """Metres of path a SLAM-safe decision gives up to take the safest safe action instead of the riskiest
 (:meth:`SlamSafePlanner.risk`); chosen with :data:`MIN_OVERLAP`."""
 
 _BUMPED = OBSERVATION_NAMES.index("bumped")
+_LAST_DIRECTION, _LAST_TURN = OBSERVATION_NAMES.index("odom_direction"), OBSERVATION_NAMES.index("odom_turn")
 _DELTA_FOV = OBSERVATION_NAMES.index("delta_fov")
 # What an action sets in the next observation, known before it is taken (the last-motion fields).
 _MOTION = [OBSERVATION_NAMES.index(name) for name in ("odom_direction", "odom_turn", "odom_distance", "bumped")]
@@ -233,6 +242,9 @@ class SlamSafePlanner(RegularPlanner):
     :param risk_weight: metres of path a decision gives up to take the safest safe action instead of
         the riskiest (:meth:`risk`): Q ranks the safe actions too, not only gates them. 0 uses Q as a
         gate alone.
+    :param max_turn_change: an action whose turn differs from the last step's by more than this many
+        degrees is unsafe, and so is such a pair of steps in the look-ahead (:data:`MAX_TURN_CHANGE_DEG`);
+        54 (twice the largest turn) allows any.
     """
 
     def __init__(
@@ -253,13 +265,19 @@ class SlamSafePlanner(RegularPlanner):
         min_overlap: int = MIN_OVERLAP,
         arrival_radius: float = ARRIVAL_RADIUS,
         risk_weight: float = RISK_WEIGHT,
+        max_turn_change: float = MAX_TURN_CHANGE_DEG,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, arrival_radius)
         if not np.isfinite(threshold):
             raise ValueError(f"threshold must be finite, got {threshold}")
         if not (np.isfinite(risk_weight) and risk_weight >= 0):
             raise ValueError(f"risk_weight must be a non-negative number of metres, got {risk_weight}")
+        if not (math.isfinite(max_turn_change) and max_turn_change > 0):
+            raise ValueError(f"max_turn_change must be a finite number of degrees > 0, got {max_turn_change}")
         self.risk_weight = float(risk_weight)
+        self.max_turn_change = float(max_turn_change)
+        # Which action may follow which: their turns differ by at most max_turn_change.
+        self._smooth_pairs = np.abs(actions.turns_deg[None, :] - actions.turns_deg[:, None]) <= self.max_turn_change
         self.covisibility = covisibility
         self.min_overlap = int(min_overlap)
         self.model = model
@@ -328,13 +346,25 @@ class SlamSafePlanner(RegularPlanner):
             states = np.array([self.discretizer.state(row) for row in predicted], dtype=np.int64)
         unique, inverse = np.unique(states, return_inverse=True)
         rows = np.asarray(self.model.q_values(unique), dtype=float).reshape(len(unique), -1)
-        return rows[inverse.reshape(-1)][:, self._columns] >= self.threshold
+        return (rows[inverse.reshape(-1)][:, self._columns] >= self.threshold) & self._smooth_pairs
+
+    def smooth(self, observation: np.ndarray) -> np.ndarray:
+        """Which actions turn within ``max_turn_change`` of the last step's turn (all, before the first step).
+
+        :param observation: the env's current observation (its last-motion fields).
+        """
+        vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+        if vector[_LAST_DIRECTION] == 0:  # no step yet: the tracker's motion model is at rest
+            return np.ones(len(self.actions), dtype=bool)
+        last_turn = vector[_LAST_TURN] * ODOM_TURN_SCALE_DEG
+        return np.abs(self.actions.turns_deg - last_turn) <= self.max_turn_change
 
     def act(self, observation: np.ndarray, pose: np.ndarray, keypoints: np.ndarray | None = None) -> Decision:
         """The path-following action if it is safe, else the best-aligned safe action.
 
-        An action is safe when its Q clears the threshold and, with a covisibility predictor and
-        the tracker's inliers, it is predicted to keep at least ``min_overlap`` of them in view.
+        An action is safe when its Q clears the threshold, its turn is within ``max_turn_change`` of
+        the last step's (:meth:`smooth`) and, with a covisibility predictor and the tracker's inliers,
+        it is predicted to keep at least ``min_overlap`` of them in view.
 
         :param observation: the env's current observation (its Table 1 state indexes Q).
         :param pose: believed ``(x, y, yaw_rad)``.
@@ -359,13 +389,15 @@ class SlamSafePlanner(RegularPlanner):
         q = self.action_q(observation)
         preferred = int(ranked[0])
         overlap = self.predicted_overlap(pose, keypoints)
-        is_safe = q >= self.threshold
+        smooth = self.smooth(observation)
+        allowed_q = (q >= self.threshold) & smooth if (q >= self.threshold)[smooth].any() else q >= self.threshold
+        is_safe = allowed_q.copy()
         if overlap is not None:
             is_safe &= overlap >= self.min_overlap
         preferred_safe = bool(is_safe[preferred])
-        if not is_safe.any() and overlap is not None and (q >= self.threshold).any():
+        if not is_safe.any() and overlap is not None and allowed_q.any():
             # Every motion the table allows loses most features: keep as many as the best of them can.
-            allowed_q = np.flatnonzero(q >= self.threshold)
+            allowed_q = np.flatnonzero(allowed_q)
             action = int(allowed_q[np.argmax(overlap[allowed_q])])
             reason = f"unsafe: no action keeps {self.min_overlap} features; kept the most ({overlap[action]})"
         elif not is_safe.any():
@@ -392,6 +424,9 @@ class SlamSafePlanner(RegularPlanner):
                 reason = f"the path ahead needs unsafe motions; safe plan {motion}"
             elif q[preferred] < self.threshold:
                 reason = f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
+            elif not smooth[preferred]:
+                change = f"its turn changes the last by more than {self.max_turn_change:g} deg"
+                reason = f"unsafe: {change}; safe detour {motion}"
             else:  # the table allows it, but it is predicted to lose the tracker's features
                 reason = f"unsafe: predicted ΔFOV {overlap[preferred]} < {self.min_overlap}; safe detour {motion}"
         self._detoured = action != preferred

@@ -45,6 +45,7 @@ from sb3_slamirl.navigation.follower import ActionTable, TrackerPose, odometry_p
 from sb3_slamirl.navigation.localisation import FloorPlanLocaliser
 from sb3_slamirl.navigation.planners import (
     ARRIVAL_RADIUS,
+    MAX_TURN_CHANGE_DEG,
     MIN_OVERLAP,
     RISK_WEIGHT,
     OraclePlanner,
@@ -152,6 +153,7 @@ def navigate(
     oracle_reuse: bool = True,
     min_overlap: int = MIN_OVERLAP,
     risk_weight: float = RISK_WEIGHT,
+    max_turn_change: float = MAX_TURN_CHANGE_DEG,
     end_on_slam_loss: bool = True,
 ) -> NavigationResult:
     """Run one navigation from ``start`` to ``goal`` and referee it with ground truth.
@@ -182,6 +184,8 @@ def navigate(
         False simulates every step afresh (``scripts/bench_oracle.py --reuse-check`` compares the two).
     :param min_overlap: a SLAM-safe planner's fewest predicted features kept (:data:`MIN_OVERLAP`).
     :param risk_weight: a SLAM-safe planner's price of Q's risk, metres (:data:`RISK_WEIGHT`).
+    :param max_turn_change: a SLAM-safe planner's largest change of turn from one step to the next, degrees
+        (:data:`~sb3_slamirl.navigation.planners.MAX_TURN_CHANGE_DEG`).
     :param end_on_slam_loss: a lost tracker ends the run (``SLAM lost``); False drives on past it, on the
         pose estimate, to measure what drift alone leaves of a route (see the module docstring).
     :raises ValueError: an unknown planner, pose source, map, start or goal.
@@ -249,6 +253,7 @@ def navigate(
                 arrival_radius=arrival_radius,
                 min_overlap=min_overlap,
                 risk_weight=risk_weight,
+                max_turn_change=max_turn_change,
             )
         # Plan before the episode starts: an unreachable goal fails fast, before any rendering.
         path = nav.plan(start_pose)
@@ -367,7 +372,11 @@ def navigate(
             "max_steps": max_steps,
             **pose_settings(planner, pose_source),
             # Only the SLAM-safe planners have these: the regular and oracle runs of a certification stay valid.
-            **(slam_safe_settings(nav.min_overlap, nav.risk_weight) if isinstance(nav, SlamSafePlanner) else {}),
+            **(
+                slam_safe_settings(nav.min_overlap, nav.risk_weight, nav.max_turn_change)
+                if isinstance(nav, SlamSafePlanner)
+                else {}
+            ),
             # Recorded only off its default, for the same reason: a run past SLAM loss is another experiment.
             **({} if end_on_slam_loss else {"end_on_slam_loss": False}),
         },
@@ -406,10 +415,14 @@ def pose_settings(planner: str, pose_source: str) -> dict[str, Any]:
     return {} if planner == "oracle" else {"pose_source": pose_source}
 
 
-def slam_safe_settings(min_overlap: int, risk_weight: float) -> dict[str, Any]:
-    """What a SLAM-safe run records besides :func:`run_settings`: its planner's covisibility margin and
-    price of Q's risk."""
-    return {"min_overlap": int(min_overlap), "risk_weight": float(risk_weight)}
+def slam_safe_settings(min_overlap: int, risk_weight: float, max_turn_change: float) -> dict[str, Any]:
+    """What a SLAM-safe run records besides :func:`run_settings`: its planner's covisibility margin,
+    price of Q's risk and largest change of turn between steps."""
+    return {
+        "min_overlap": int(min_overlap),
+        "risk_weight": float(risk_weight),
+        "max_turn_change": float(max_turn_change),
+    }
 
 
 def default_run_settings(width: int, height: int, frames_per_step: int, planner: str = "regular") -> dict[str, Any]:
@@ -429,7 +442,9 @@ def default_run_settings(width: int, height: int, frames_per_step: int, planner:
     )
     settings.update(pose_settings(planner, defaults["pose_source"]))
     if planner in LEARNT_PLANNERS:
-        settings.update(slam_safe_settings(defaults["min_overlap"], defaults["risk_weight"]))
+        settings.update(
+            slam_safe_settings(defaults["min_overlap"], defaults["risk_weight"], defaults["max_turn_change"])
+        )
     return settings
 
 
