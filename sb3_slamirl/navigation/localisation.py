@@ -47,6 +47,11 @@ def _wrap(angle: np.ndarray | float) -> np.ndarray | float:
     return np.remainder(np.asarray(angle) + np.pi, 2 * np.pi) - np.pi
 
 
+def _low_texture(name: str | None) -> bool:
+    """Whether a floor texture has no lines a wall's foot could be taken for (an untextured floor has none)."""
+    return True if name is None else TEXTURES[name].low_texture
+
+
 def wall_faces(map_spec: MapSpec) -> tuple[np.ndarray, np.ndarray]:
     """The four faces of every wall's footprint (a ``thickness``-wide rectangle) as segments.
 
@@ -100,8 +105,8 @@ class FloorBoundaryModel:
         self.columns = np.round(np.linspace(4, self.width - 5, n_columns)).astype(int)
         # Bearing of each column's ray, positive to the right of the optical axis (image u grows rightwards).
         self.bearings = np.arctan((self.columns - K[0, 2]) / K[0, 0])
-        self._floor_plain = TEXTURES[map_spec.floor_texture].low_texture if map_spec.floor_texture else True
-        self._patches = [(patch.bounds, TEXTURES[patch.texture].low_texture) for patch in map_spec.floor_patches]
+        self._floor_plain = _low_texture(map_spec.floor_texture)
+        self._patches = [(patch.bounds, _low_texture(patch.texture)) for patch in map_spec.floor_patches]
 
     def ranges(self, poses: np.ndarray) -> np.ndarray:
         """Distance along each column's ray to the nearest wall face, ``inf`` where none is hit.
