@@ -45,6 +45,12 @@ OBSERVATION_NAMES: tuple[str, ...] = (
 )
 """Components of the vector observation; see :class:`ActiveSlamEnv`."""
 
+
+def observation_vector(observation: Any) -> np.ndarray:
+    """The vector observation as floats, from either observation mode (``"vector"`` or ``"dict"``)."""
+    return np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+
+
 _INIT_STEP_M = 0.05
 """Translation per frame of the careful initialisation motion."""
 

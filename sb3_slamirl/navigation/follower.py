@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
+from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES, observation_vector
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.navigation.path import GlobalPath, inflate
 from sb3_slamirl.slam.evaluation import Sim3
@@ -92,7 +92,7 @@ def odometry_pose(observation: np.ndarray, start: np.ndarray) -> np.ndarray:
         the heading's cosine and sine, relative to the pose where the episode began).
     :param start: the start pose ``(x, y, yaw_rad)`` in the floor plan.
     """
-    vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+    vector = observation_vector(observation)
     ox, oy = 10.0 * vector[_ODOM_X], 10.0 * vector[_ODOM_Y]
     oyaw = math.atan2(vector[_ODOM_SIN], vector[_ODOM_COS])
     c, s = math.cos(start[2]), math.sin(start[2])

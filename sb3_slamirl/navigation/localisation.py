@@ -156,16 +156,24 @@ class FloorBoundaryModel:
             plain = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), patch_plain, plain)
         return hit & plain.all(0)
 
-    def edges(self, image: np.ndarray) -> np.ndarray:
-        """The image's vertical intensity edges, blurred across rows, in units of their mean.
+    def check_image(self, image: np.ndarray) -> np.ndarray:
+        """``image`` as an array, if it is the uint8 ``(height, width, 3)`` RGB image this model measures.
 
-        :param image: uint8 ``(height, width, 3)`` RGB.
+        :raises ValueError: another shape or dtype.
         """
         image = np.asarray(image)
         if image.shape != (self.height, self.width, 3) or image.dtype != np.uint8:
             raise ValueError(
                 f"image must be uint8 of shape {(self.height, self.width, 3)}, got {image.dtype} {image.shape}"
             )
+        return image
+
+    def edges(self, image: np.ndarray) -> np.ndarray:
+        """The image's vertical intensity edges, blurred across rows, in units of their mean.
+
+        :param image: uint8 ``(height, width, 3)`` RGB.
+        """
+        image = self.check_image(image)
         grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
         strength = np.abs(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
         strength = cv2.GaussianBlur(strength, (0, 0), sigmaX=0.1, sigmaY=self.edge_sigma)
@@ -270,13 +278,14 @@ class FloorPlanLocaliser:
         odometry_pose = np.asarray(odometry_pose, dtype=float)
         if odometry_pose.shape != (3,) or not np.isfinite(odometry_pose).all():
             raise ValueError(f"odometry_pose must be a finite (x, y, yaw) triple, got {odometry_pose!r}")
-        edges = self.model.edges(image)
+        image = self.model.check_image(image)  # before the belief moves: a bad image changes nothing
         predicted, covariance = self._predict(odometry_pose)
         columns = self.model.plain_floor_columns(predicted)
         if columns.sum() < MIN_COLUMNS:
             self.pose, self.covariance = predicted, covariance
             self.last_step = LocaliserStep(int(columns.sum()), 0.0)
             return self.pose.copy()
+        edges = self.model.edges(image)
         offsets = self._unit_grid @ np.linalg.cholesky(covariance).T
         log_weight = -0.5 * (self._unit_grid**2).sum(1)
         log_weight += self.model.score(edges, predicted + offsets, columns) / self.temperature

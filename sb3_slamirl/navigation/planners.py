@@ -20,7 +20,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from sb3_slamirl.envs.actions import ODOM_TURN_SCALE_DEG
-from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES
+from sb3_slamirl.envs.active_slam import OBSERVATION_NAMES, observation_vector
 from sb3_slamirl.envs.map_spec import MapSpec
 from sb3_slamirl.features import FOV_CAP
 from sb3_slamirl.navigation.covisibility import CovisibilityPredictor
@@ -174,8 +174,7 @@ class RegularPlanner:
         :param observation: the env's observation after the last action.
         :param pose: believed ``(x, y, yaw_rad)`` now.
         """
-        vector = observation["vector"] if isinstance(observation, dict) else observation
-        if self._last is not None and self.follower is not None and float(np.asarray(vector)[_BUMPED]) > 0.5:
+        if self._last is not None and self.follower is not None and observation_vector(observation)[_BUMPED] > 0.5:
             self.follower.note_bump(pose, *self._last)
 
     def _repeat_penalty(self, pose: np.ndarray) -> np.ndarray:
@@ -334,7 +333,7 @@ class SlamSafePlanner(RegularPlanner):
         :param observation: the env's current observation.
         :param overlap: each action's predicted ΔFOV (:meth:`predicted_overlap`), or None.
         """
-        vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+        vector = observation_vector(observation)
         predicted = np.repeat(vector.reshape(1, -1), len(self.actions), axis=0)
         predicted[:, _MOTION] = self._motion
         if overlap is not None:
@@ -353,7 +352,7 @@ class SlamSafePlanner(RegularPlanner):
 
         :param observation: the env's current observation (its last-motion fields).
         """
-        vector = np.asarray(observation["vector"] if isinstance(observation, dict) else observation, dtype=float)
+        vector = observation_vector(observation)
         if vector[_LAST_DIRECTION] == 0:  # no step yet: the tracker's motion model is at rest
             return np.ones(len(self.actions), dtype=bool)
         last_turn = vector[_LAST_TURN] * ODOM_TURN_SCALE_DEG
@@ -390,7 +389,9 @@ class SlamSafePlanner(RegularPlanner):
         preferred = int(ranked[0])
         overlap = self.predicted_overlap(pose, keypoints)
         smooth = self.smooth(observation)
-        allowed_q = (q >= self.threshold) & smooth if (q >= self.threshold)[smooth].any() else q >= self.threshold
+        allowed_q = q >= self.threshold
+        if allowed_q[smooth].any():  # else no motion Q allows keeps the turn: Q alone gates
+            allowed_q &= smooth
         is_safe = allowed_q.copy()
         if overlap is not None:
             is_safe &= overlap >= self.min_overlap

@@ -275,7 +275,9 @@ def navigate(
         if recorder is not None:
             recorder.log_path(path.points)
         tracker_pose = TrackerPose()
-        localiser = FloorPlanLocaliser.from_env(unwrapped, actuation_noise) if pose_source == "floorplan" else None
+        # The oracle drives on the truth: it has no pose to correct.
+        correct = pose_source == "floorplan" and planner != "oracle"
+        localiser = FloorPlanLocaliser.from_env(unwrapped, actuation_noise) if correct else None
         truth = np.asarray(info["pose_gt"], dtype=float)
         # The oracle drives on the truth; every other planner on what the robot has.
         belief = truth if planner == "oracle" or obs is None else odometry_pose(obs, start_pose)
