@@ -33,6 +33,7 @@ from sb3_slamirl.episodes import EpisodePool, cached_env
 from sb3_slamirl.errors import InvalidSettingError
 from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.navigation.run import START_JITTER
+from sb3_slamirl.provenance import process_git_state
 
 STARTS: dict[str, tuple[float, float]] = {"S": (0.0, 0.0), "jittered": START_JITTER}
 """The two ways an episode starts: exactly at ``S`` (what ``gym.make`` does), or jittered as navigation's runs."""
@@ -221,13 +222,18 @@ def main() -> None:
             parser.error(f"{args.out} holds a soak of other settings ({saved.get('settings')}); drop --resume")
         done = saved["episodes"]
     episodes = list(done)
+    # The code that ran the soak; a resumed soak keeps the first part's record beside its own.
+    made_by = [*(saved.get("made_by", []) if done else []), process_git_state()]
     wall_s: dict[str, float] = {}
     ran: dict[str, tuple[int, int]] = {}  # resolution -> episodes and steps this run
     load = [os.getloadavg()[0]]
 
     def save(final: bool = False) -> None:
         summary = summarise(episodes, wall_s) if final else None
-        write_json(args.out, {"settings": settings, "episodes": episodes, "summary": summary, "load": load})
+        write_json(
+            args.out,
+            {"settings": settings, "made_by": made_by, "episodes": episodes, "summary": summary, "load": load},
+        )
 
     n_maps, finished = len(EPISODE_MAPS), {(e["width"], e["height"], e["map"], e["seed"]) for e in done}
     for width, height in args.resolutions:

@@ -21,6 +21,7 @@ from sb3_slamirl.envs import (
     min_tracking_height,
 )
 from sb3_slamirl.errors import InvalidSettingError, TrackerInitError
+from sb3_slamirl.provenance import git_state
 
 W, H = MIN_TRACKING_RESOLUTION
 CHEAP = {"frames_per_step": 1, "max_steps": 1}
@@ -124,4 +125,5 @@ def test_the_soak_benchmark_runs_and_writes_its_figures(tmp_path, monkeypatch, c
     total = saved["summary"][-1]
     assert (total["map"], total["episodes"], total["exceptions"]) == ("all", 2, 0)
     assert [e["map"] for e in saved["episodes"]] == list(EPISODE_MAPS[:2])
+    assert saved["made_by"] == [git_state()]  # the checkout that ran it
     assert "| all | all | 2 | 0 |" in capsys.readouterr().out
