@@ -232,7 +232,7 @@ def offline_dqn(
     :param spare_buffer: replay-buffer room beyond the logged transitions, for online steps afterwards.
     """
     from stable_baselines3 import DQN
-    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.logger import Logger
     from stable_baselines3.common.utils import polyak_update
 
     n = len(fields["actions"])
@@ -258,7 +258,7 @@ def offline_dqn(
             np.array([terminations[i] or truncations[i]]),
             [{"TimeLimit.truncated": bool(truncations[i] and not terminations[i])}],
         )
-    model.set_logger(configure(folder=None, format_strings=[]))
+    model.set_logger(Logger(folder=None, output_formats=[]))  # configure() would make a temp folder per call
     # DQN.train does not refresh the target network (collect_rollouts does): do it between chunks.
     interval = max(1, model.target_update_interval // 4)
     for done in range(0, gradient_steps, interval):
