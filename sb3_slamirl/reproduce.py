@@ -178,27 +178,25 @@ FULL = Profile(  # every stage at the paper's episode counts, about 30 min on 2 
     nav_runs=20,
     heldout_maps=HELDOUT_MAPS,
 )
-QUICK = (
-    Profile(  # a few minutes; 320×240 still: at 160×120 the tracker loses straight, careful motion within a few steps
-        n_transitions=240,
-        width=320,
-        height=240,
-        collect_maps=("map1", "map2"),
-        max_steps=30,
-        expert_episodes=4,
-        irl_iterations=2,
-        irl_episodes=4,
-        irl_eval_episodes=0,
-        eval_episodes=2,  # Fig. 3 as a smoke test: the time goes to the shipped models' runs below
-        nav_maps=NAV_MAPS,
-        nav_runs=1,
-        eval_max_steps=30,
-        # Its own 240 transitions leave most of Q guessed: one row of each kind shows the pipeline work, and the
-        # shipped models of the full reproduction show what it is for, on the hardest maps.
-        ladder=("regular", "paper", "rules", "learnt"),
-        demo_maps=("map3", "map4"),
-        demo_runs=10,  # the paper's runs per map; they are seeds 0-9 of the published full reproduction's 20
-    )
+QUICK = Profile(  # under 3 min; 320×240 still: at 160×120 the tracker loses straight, careful motion within a few steps
+    n_transitions=240,
+    width=320,
+    height=240,
+    collect_maps=("map1", "map2"),
+    max_steps=30,
+    expert_episodes=2,
+    irl_iterations=2,
+    irl_episodes=2,
+    irl_eval_episodes=0,
+    eval_episodes=1,  # Fig. 3 as a smoke test: the time goes to the shipped models' runs below
+    nav_maps=("map3", "map4"),
+    nav_runs=1,
+    eval_max_steps=30,
+    # Its own 240 transitions leave most of Q guessed: one row of each kind on the demo's maps shows the
+    # pipeline work, and the shipped models of the full reproduction show what it is for there.
+    ladder=("regular", "paper", "rules", "learnt"),
+    demo_maps=("map3", "map4"),
+    demo_runs=10,  # the paper's runs per map; they are seeds 0-9 of the published full reproduction's 20
 )
 PROFILES = {"quick": QUICK, "full": FULL, "paper": PAPER}
 """Profiles by name: ``quick`` for a smoke run, ``full`` for this machine, ``paper`` for the paper's scale."""
