@@ -15,3 +15,13 @@ torch.set_num_threads(1)
 def _sb3_logs_in_pytests_tmp(tmp_path_factory):
     # An SB3 algorithm's learn() without a logger of its own makes a folder in the system's temp dir each time.
     os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3_logs"))
+
+
+# The longest files first (idle seconds on 2 cores, largest first). `make test` runs whole files on 2 workers,
+# each taking the next file when it is free: a long file collected last would run alone on one core at the end.
+LONGEST_FILES = ("test_env.py", "test_ray.py", "test_reproduce.py", "test_failures.py", "test_switches.py")
+
+
+def pytest_collection_modifyitems(items):
+    rank = {name: i for i, name in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: a file's tests keep their order

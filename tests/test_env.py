@@ -105,7 +105,7 @@ def test_a_wall_stops_the_robot_short():
 def test_a_motion_stopped_at_once_renders_its_pose_once_and_tracks_every_frame():
     # Backing into map1's north wall (y = 8), the camera facing the room.
     spec = make_map("map1")
-    spec.starts["S"] = (6.0, 6.5, -np.pi / 2)
+    spec.starts["S"] = (6.0, 7.0, -np.pi / 2)  # a step from the wall: the tracker starts in 8 frames
     env = ActiveSlamEnv(map_spec=spec, render_mode="rgb_array", **SMALL)
     env.reset(seed=0)
     renders = []

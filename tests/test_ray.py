@@ -9,6 +9,7 @@ import socket
 import subprocess
 import sys
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -94,13 +95,15 @@ def test_a_killed_worker_has_its_episode_rerun_with_the_same_result(ray_cluster,
 
 
 def test_reproduce_on_ray_gives_the_process_backends_report(ray_cluster, tmp_path):
-    # The profile of tests/test_reproduce.py, every stage on each backend; the oracle's run, which
-    # depends on nothing learnt, is certified once and reused by both.
+    # The profile of tests/test_reproduce.py, every stage on each backend, with the ladder rows that navigate
+    # with a learnt model: a table's Q (paper) and a Q over cells (learnt). The oracle's run, which depends on
+    # nothing learnt, is certified once and reused by both.
     reports, certified = {}, tmp_path / "certify"
+    profile = replace(TINY, ladder=("paper", "learnt", "oracle"))
     certify(["map2"], runs=1, planners=("oracle",), out=certified, workers=1, env_kwargs=SMALL)
     for backend in ("process", "ray"):  # 1 worker: a process's episodes in this one, a Ray actor's in its own
         with use_backend(BackendSettings(backend)):
-            run = Reproduction(tmp_path / backend, TINY, workers=1, label="tiny", certify_dir=certified)
+            run = Reproduction(tmp_path / backend, profile, workers=1, label="tiny", certify_dir=certified)
             write_report(run, run.run())
         report = read_json(tmp_path / backend / "report.json")
         # When it ran and for how long differ between two runs of the same thing; nothing else may.
