@@ -191,10 +191,10 @@ QUICK = Profile(  # under 3 min; 320×240 still: at 160×120 the tracker loses s
     eval_episodes=1,  # Fig. 3 as a smoke test: the time goes to the shipped models' runs below
     nav_maps=("map3", "map4"),
     nav_runs=1,
-    eval_max_steps=30,
-    # Its own 240 transitions leave most of Q guessed: one row of each kind on the demo's maps shows the
-    # pipeline work, and the shipped models of the full reproduction show what it is for there.
-    ladder=("regular", "paper", "rules", "learnt"),
+    eval_max_steps=20,
+    # Its own 240 transitions leave most of Q guessed: a row without Q, a table's Q and a Q over cells on the
+    # demo's maps show the pipeline work, and the shipped models of the full reproduction show what it is for.
+    ladder=("regular", "paper", "learnt"),
     demo_maps=("map3", "map4"),
     demo_runs=10,  # the paper's runs per map; they are seeds 0-9 of the published full reproduction's 20
 )
