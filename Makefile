@@ -23,9 +23,10 @@ demo: $(STAMP)
 
 # Two pytest-xdist workers, one per core here. loadfile runs each test file whole on one worker: a module's
 # fixtures are built once (test_ray.py's one local Ray instance, test_failures.py's collection and models).
+# Files go out in collection order, the longest first (tests/conftest.py), not by their number of tests.
 test: $(STAMP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q -n 2 --dist loadfile
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --no-loadscope-reorder
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

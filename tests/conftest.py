@@ -17,9 +17,10 @@ def _sb3_logs_in_pytests_tmp(tmp_path_factory):
     os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3_logs"))
 
 
-# The longest files first (idle seconds on 2 cores, largest first). `make test` runs whole files on 2 workers,
-# each taking the next file when it is free: a long file collected last would run alone on one core at the end.
-LONGEST_FILES = ("test_env.py", "test_ray.py", "test_reproduce.py", "test_failures.py", "test_switches.py")
+# The longest files first (seconds on 2 idle cores: test_ray 136, test_env 105, test_failures 58, test_reproduce 45,
+# test_navigation 43), in the Makefile's order (--no-loadscope-reorder): each of the 2 workers takes the next
+# whole file when it is free, so a long file started last would run alone on one core at the end.
+LONGEST_FILES = ("test_ray.py", "test_env.py", "test_failures.py", "test_reproduce.py", "test_navigation.py")
 
 
 def pytest_collection_modifyitems(items):
