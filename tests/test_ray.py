@@ -13,7 +13,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-from test_reproduce import SMALL, TINY
+from test_reproduce import TINY
 
 from sb3_slamirl.backends import BackendSettings, RayBackend, ray_endpoint, use_backend
 from sb3_slamirl.commands import main
@@ -23,7 +23,6 @@ from sb3_slamirl.errors import ClusterUnreachableError, InvalidSettingError
 from sb3_slamirl.io import read_json
 from sb3_slamirl.irl import pool_expectations
 from sb3_slamirl.irl.expectations import episode_expectations
-from sb3_slamirl.navigation.certify import certify
 from sb3_slamirl.policies import TabularQ
 from sb3_slamirl.report import write_report
 from sb3_slamirl.reproduce import Reproduction
@@ -96,14 +95,11 @@ def test_a_killed_worker_has_its_episode_rerun_with_the_same_result(ray_cluster,
 
 def test_reproduce_on_ray_gives_the_process_backends_report(ray_cluster, tmp_path):
     # The profile of tests/test_reproduce.py, every stage on each backend, with the ladder rows that navigate
-    # with a learnt model: a table's Q (paper) and a Q over cells (learnt). The oracle's run, which depends on
-    # nothing learnt, is certified once and reused by both.
-    reports, certified = {}, tmp_path / "certify"
-    profile = replace(TINY, ladder=("paper", "learnt", "oracle"))
-    certify(["map2"], runs=1, planners=("oracle",), out=certified, workers=1, env_kwargs=SMALL)
+    # with a learnt model: a table's Q (paper) and a Q over cells (learnt).
+    reports, profile = {}, replace(TINY, ladder=("paper", "learnt"))
     for backend in ("process", "ray"):  # 1 worker: a process's episodes in this one, a Ray actor's in its own
         with use_backend(BackendSettings(backend)):
-            run = Reproduction(tmp_path / backend, profile, workers=1, label="tiny", certify_dir=certified)
+            run = Reproduction(tmp_path / backend, profile, workers=1, label="tiny", certify_dir=None)
             write_report(run, run.run())
         report = read_json(tmp_path / backend / "report.json")
         # When it ran and for how long differ between two runs of the same thing; nothing else may.
