@@ -331,8 +331,8 @@ def provenance_line(report: dict[str, Any]) -> str:
     if prov.get("commit"):
         parts.append(f"commit {prov['commit']}" + (" (with uncommitted changes)" if prov.get("dirty") else ""))
     fingerprint = prov.get("code_fingerprint")
-    if isinstance(fingerprint, dict) and fingerprint:
-        parts.append("code " + ", ".join(f"{k} {v}" for k, v in fingerprint.items()))
+    if isinstance(fingerprint, dict) and fingerprint:  # hex digests that read as commits: the JSON holds them
+        parts.append(f"Fingerprints of the deciding code ({', '.join(fingerprint)}) in the report's JSON")
     machine = [str(prov[k]) for k in ("cpu", "platform") if prov.get(k)]
     if prov.get("cores"):
         machine.append(f"{prov['cores']} cores")
@@ -365,8 +365,7 @@ def render_report(report: dict[str, Any], results_dir: Path = RESULTS_DIR) -> li
     profile, name = str(report.get("profile", "?")), published_name(report)
     title = f"The {profile} profile" if name == profile else f"`{name}`: the {profile} profile for another robot"
     lines = [f"## {title}", "", provenance_line(report), ""]
-    profile = name  # its files are published under this name
-    source = results_dir / f"{profile}_report.md"
+    source = results_dir / f"{name}_report.md"  # its files are published under its name
     if source.is_file():
         lines += [f"The report itself: [`{results_dir.name}/{source.name}`]({results_dir.name}/{source.name}).", ""]
     lines += render_settings(report)
@@ -385,9 +384,9 @@ def render_report(report: dict[str, Any], results_dir: Path = RESULTS_DIR) -> li
     paper = paper_rates(report)
     for block in ladder_blocks(report):
         lines += render_block(block, paper)
-    lines += render_fig4(report.get("fig4") or {}, profile, results_dir)
+    lines += render_fig4(report.get("fig4") or {}, name, results_dir)
     lines += render_table2(report.get("table2") or {})
-    lines += render_fig3(report.get("fig3") or {}, profile, results_dir)
+    lines += render_fig3(report.get("fig3") or {}, name, results_dir)
     return lines
 
 

@@ -17,9 +17,9 @@ def _sb3_logs_in_pytests_tmp(tmp_path_factory):
     os.environ["SB3_LOGDIR"] = str(tmp_path_factory.mktemp("sb3_logs"))
 
 
-# The longest files first (seconds on 2 idle cores: test_ray 136, test_env 105, test_failures 58, test_reproduce 45,
-# test_navigation 43), in the Makefile's order (--no-loadscope-reorder): each of the 2 workers takes the next
-# whole file when it is free, so a long file started last would run alone on one core at the end.
+# The longest files first (by pytest --durations on 2 idle cores), in the Makefile's order (--no-loadscope-reorder):
+# each of the 2 workers takes the next whole file when it is free, so a long file started last would run alone on
+# one core at the end.
 LONGEST_FILES = ("test_ray.py", "test_env.py", "test_failures.py", "test_reproduce.py", "test_navigation.py")
 
 
