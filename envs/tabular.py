@@ -389,6 +389,28 @@ class CellDiscretizer:
         :param inputs: :func:`with_overlap` rows ``(N, 88)``, or one ``(88,)``.
         :raises ValueError: a wrong shape, or NaN in the fields read.
         """
+        features, single = self._pair_features(inputs)
+        count, reversal, change, kept = (features[..., k] for k in range(4))
+        tracked = np.searchsorted(self.inlier_edges, count[:, 0], side="left")
+        turn = np.searchsorted(self.turn_change_edges_deg, change, side="left")
+        overlap = np.searchsorted(self.kept_edges, kept, side="left")
+        _, n_rev, n_turn, n_overlap = self.shape
+        cells = ((tracked[:, None] * n_rev + reversal.astype(np.int64)) * n_turn + turn) * n_overlap + overlap
+        return cells[0] if single else cells
+
+    def action_features(self, inputs: Any) -> np.ndarray:
+        """What the cells are cut from, unbinned: ``(N, 74, 4)`` (``(74, 4)`` for one input), per action the
+        tracked points, whether it reverses the last direction (0 or 1), its change of turn in degrees and the
+        share of the inliers it is predicted to keep (the inputs of a
+        :class:`~sb3_slamirl.policies.FailureModel`).
+
+        :param inputs: :func:`with_overlap` rows ``(N, 88)``, or one ``(88,)``.
+        :raises ValueError: a wrong shape, or NaN in the fields read.
+        """
+        features, single = self._pair_features(inputs)
+        return features[0] if single else features
+
+    def _pair_features(self, inputs: Any) -> tuple[np.ndarray, bool]:
         x = np.asarray(inputs, dtype=np.float64)
         single = x.ndim == 1
         x = np.atleast_2d(x)
@@ -398,14 +420,10 @@ class CellDiscretizer:
         if not (np.isfinite(obs[:, [_TRACKED, _LAST_DIRECTION, _LAST_TURN]]).all() and np.isfinite(lap).all()):
             raise ValueError("the tracked points, last motion and predicted overlaps must be finite")
         count = np.round(obs[:, _TRACKED] * FOV_CAP)
-        tracked = np.searchsorted(self.inlier_edges, count, side="left")
         last_direction = np.where(obs[:, _LAST_DIRECTION] < 0, -1.0, 1.0)
-        reversal = (self._directions[None, :] != last_direction[:, None]).astype(np.int64)
-        turn = np.searchsorted(self.turn_change_edges_deg, self._turn_change(obs), side="left")
-        overlap = np.searchsorted(self.kept_edges, _kept(lap, count), side="left")
-        _, n_rev, n_turn, n_overlap = self.shape
-        cells = ((tracked[:, None] * n_rev + reversal) * n_turn + turn) * n_overlap + overlap
-        return cells[0] if single else cells
+        reversal = (self._directions[None, :] != last_direction[:, None]).astype(np.float64)
+        counts = np.broadcast_to(count[:, None], reversal.shape)
+        return np.stack([counts, reversal, self._turn_change(obs), _kept(lap, count)], axis=-1), single
 
     def cell_features(self) -> np.ndarray:
         """Regression features of every cell ``(n_cells, k)``: one-hot codes of its four bins, and their

@@ -27,6 +27,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from sb3_slamirl.io import write_npz
+from sb3_slamirl.policies.failure import FailureModel
 from sb3_slamirl.policies.offline import fit_cells
 
 DISCRETIZERS = ("sb3_slamirl.envs.tabular.CellDiscretizer",)
@@ -89,10 +90,17 @@ class CellQ:
     :param gamma: discount factor γ.
     :param exploration_rate: ε of :meth:`predict` when not deterministic (0.05: 95 % exploitation, as in the paper).
     :param seed: seed of the exploration generator and the SGD fill.
+    :param failure: a :class:`~sb3_slamirl.policies.FailureModel` over the discretiser's ``action_features``,
+        learnt from the same transitions (:meth:`failure_probabilities`); None: none.
     """
 
     def __init__(
-        self, discretizer: CellDiscretizerLike, gamma: float = 0.9, exploration_rate: float = 0.05, seed: int = 0
+        self,
+        discretizer: CellDiscretizerLike,
+        gamma: float = 0.9,
+        exploration_rate: float = 0.05,
+        seed: int = 0,
+        failure: FailureModel | None = None,
     ) -> None:
         if not 0.0 <= gamma < 1.0:
             raise ValueError(f"gamma must be in [0, 1), got {gamma}")
@@ -103,6 +111,7 @@ class CellQ:
         self.exploration_rate = float(exploration_rate)
         self.seed = int(seed)
         self.q_table = np.zeros(discretizer.n_cells)
+        self.failure = failure
         self._rng = np.random.default_rng(seed)
 
     def __repr__(self) -> str:
@@ -114,6 +123,17 @@ class CellQ:
         :param inputs: what the discretiser reads.
         """
         return self.q_table[self.discretizer.action_cells(inputs)]
+
+    def failure_probabilities(self, inputs: Any) -> np.ndarray:
+        """The failure model's loss probability of every action: ``(n_actions,)`` for one input, ``(N, n_actions)``
+        for a batch.
+
+        :param inputs: what the discretiser reads.
+        :raises RuntimeError: a model without a failure model.
+        """
+        if self.failure is None:
+            raise RuntimeError(f"{self!r} has no failure model")
+        return self.failure.probabilities(self.discretizer.action_features(inputs))
 
     def predict(
         self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = False
@@ -208,7 +228,8 @@ class CellQ:
         return CellReport(n, sweeps, max_change, visits, filled, time.perf_counter() - start)
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Save to ``path`` (``.npz``), atomically: the table, γ, ε, the seed and the discretiser by name.
+        """Save to ``path`` (``.npz``), atomically: the table, γ, ε, the seed, the discretiser by name
+        and the failure model's arrays, if it has one.
 
         :return: the written path.
         """
@@ -221,7 +242,8 @@ class CellQ:
             "exploration_rate": self.exploration_rate,
             "seed": self.seed,
         }
-        write_npz(path, q_table=self.q_table, meta=np.array(json.dumps(meta)))
+        failure = {} if self.failure is None else self.failure.to_arrays()
+        write_npz(path, q_table=self.q_table, meta=np.array(json.dumps(meta)), **failure)
         return path
 
     @classmethod
@@ -237,6 +259,7 @@ class CellQ:
         try:
             with np.load(path, allow_pickle=False) as data:
                 table, meta = np.asarray(data["q_table"], dtype=np.float64), json.loads(str(data["meta"]))
+                failure = FailureModel.from_arrays(data) if "failure_coef" in data.files else None
         except (KeyError, ValueError, OSError) as err:
             raise ValueError(f"{path} is not a CellQ model: {err}") from err
         name = meta.get("discretizer")
@@ -246,6 +269,6 @@ class CellQ:
         discretizer = getattr(importlib.import_module(module), qualname).from_dict(meta["discretizer_params"])
         if table.shape != (discretizer.n_cells,) or not np.all(np.isfinite(table)):
             raise ValueError(f"{path}: a table of shape {table.shape} does not fit {discretizer!r}")
-        model = cls(discretizer, meta["gamma"], meta["exploration_rate"], meta["seed"])
+        model = cls(discretizer, meta["gamma"], meta["exploration_rate"], meta["seed"], failure)
         model.q_table[:] = table
         return model

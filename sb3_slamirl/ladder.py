@@ -49,12 +49,15 @@ LADDER: tuple[LadderRow, ...] = (
     LadderRow("irl-rich", "irl-rich", "the IRL reward over tracked points × last motion, with the rules"),
     LadderRow("rules", "rules", "the rules with --no-q: rl, irl and irl-rich without Q are this one planner"),
     LadderRow(
-        "learnt", "learnt", "the IRL reward's Q over turn change, reversal, predicted overlap, tracked points; no rule"
+        "learnt",
+        "learnt",
+        "the IRL reward's Q over turn change, reversal, predicted overlap, tracked points, and a failure model of "
+        "the same features; no rule",
     ),
     LadderRow(
         "learnt --no-q",
         "learnt",
-        "learnt without its Q: what is left is the look-ahead and loop memory",
+        "learnt without its Q and failure model: what is left is the look-ahead and loop memory",
         PLANNER_SAFETY["learnt"].without(("q",)),
     ),
     LadderRow("learnt+rules", "learnt", "learnt with the hand rules: turn rule, overlap gate, Q ranking", Safety()),

@@ -7,8 +7,12 @@ change of turn from the last step, a reversal, the ΔFOV the action is predicted
 points; every bin edge a quantile of the logged data) is learnt offline from the same logged transitions,
 with the IRL reward ``w · φ`` of the chosen iteration and the expert's failure model. The same model with
 Algorithm 2's reward is the expert on that state (``learnt_expert.npz``), so that Fig. 3 compares the two on
-equal terms. The ``learnt`` planner gates by this Q alone, its threshold chosen on the training transitions
-by Youden's J (:func:`~sb3_slamirl.artifacts.threshold_from_transitions`).
+equal terms. Beside the Q, the same transitions fit a :class:`~sb3_slamirl.policies.FailureModel`: the
+probability that an action loses the tracker, by logistic regression over the unbinned features the cells are
+cut from, which pools every transition where a cell has only its own few dozen. The ``learnt`` planner gates by
+the two alone, each threshold chosen on the training transitions by Youden's J
+(:func:`~sb3_slamirl.artifacts.threshold_from_transitions`, :meth:`FailureModel.choose_threshold`), and prices
+each action's loss probability at the global path's length, what a loss forfeits.
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ from sb3_slamirl.envs.tabular import CellDiscretizer, with_overlap
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, expert_reward_from_features
 from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.irl import linear_reward
-from sb3_slamirl.policies import CellQ, CellReport
+from sb3_slamirl.policies import CellQ, CellReport, FailureModel
 
 
 def inputs(data: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -78,6 +82,18 @@ def learn_cell_model(
     return model, report
 
 
+def learn_failure_model(data: Any, discretizer: CellDiscretizer) -> FailureModel:
+    """The :class:`FailureModel` of the logged transitions: whether each action taken lost the tracker, from
+    the features its cell is cut from (``discretizer.action_features``).
+
+    :param data: logged transitions with ``predicted_overlap``.
+    :param discretizer: the learnt model's discretiser.
+    """
+    before, _ = inputs(data)
+    taken = discretizer.action_features(before)[np.arange(len(before)), np.asarray(data.actions, dtype=np.int64)]
+    return FailureModel.fit(taken, np.asarray(data.terminations, dtype=bool))
+
+
 def write_learnt_models(
     irl_dir: str | os.PathLike, expert_dir: str | os.PathLike, data_dir: str | os.PathLike
 ) -> dict[str, Path]:
@@ -98,6 +114,7 @@ def write_learnt_models(
     data = load_transitions(resolve_dataset(data_dir))
     failure, gamma = expert_failure_model(expert_dir, expert), float(expert["gamma"])
     learnt, report = learn_cell_model(data, summary["best_weights"], gamma, failure)
+    learnt.failure = learn_failure_model(data, learnt.discretizer)
     expert_model, expert_report = learn_cell_model(data, None, gamma, failure)
     choice = threshold_from_transitions(learnt, data, learnt.discretizer)
     paths = {"learnt": learnt.save(Path(irl_dir) / LEARNT_MODEL), "learnt-expert": expert_model.save(
@@ -113,6 +130,8 @@ def write_learnt_models(
             "sweeps": report.n_sweeps,
             "threshold": choice.threshold,
             "youden_j": choice.youden_j,
+            "failure_threshold": learnt.failure.threshold,
+            "failure_youden_j": learnt.failure.youden_j,
             "discretizer": learnt.discretizer.to_dict(),
         },
     )

@@ -255,6 +255,10 @@ def model_fingerprint(model: Any) -> str | None:
         return None
     digest = hashlib.sha256(np.ascontiguousarray(table, dtype=np.float64).tobytes())
     digest.update(repr(getattr(model, "discretizer", None)).encode())
+    failure = getattr(model, "failure", None)
+    if failure is not None:  # the failure model decides beside the table
+        for value in failure.to_arrays().values():
+            digest.update(np.ascontiguousarray(value, dtype=np.float64).tobytes())
     return digest.hexdigest()[:12]
 
 

@@ -166,6 +166,8 @@ class SlamSafePlanner(RegularPlanner):
         self.name = name
         # A Q over state-action cells (CellQ) reads each action's predicted ΔFOV; a table reads its state row.
         self._cells = self.use_q and hasattr(discretizer, "action_cells")
+        # Its failure model, if it has one, gates and prices each action's predicted loss probability.
+        self.failure = getattr(model, "failure", None) if self._cells else None
         if self._cells and covisibility is None:
             raise ValueError("a Q over state-action cells needs a covisibility predictor: it reads predicted overlaps")
         self._columns = (
@@ -188,6 +190,7 @@ class SlamSafePlanner(RegularPlanner):
             "max_turn_change": self.max_turn_change,
             "look_ahead": self.look_ahead,
             "loop_memory": self.loop_memory,
+            "failure_model": self.failure is not None,
         }
 
     def action_q(self, observation: np.ndarray, overlap: np.ndarray | None = None) -> np.ndarray:
@@ -206,6 +209,16 @@ class SlamSafePlanner(RegularPlanner):
         # The tabular state, not the raw observation: a model loaded without an env only knows its table.
         row = self.model.q_values(self.discretizer.state(observation))
         return np.asarray(row, dtype=float).ravel()[self._columns]
+
+    def loss_probability(self, observation: np.ndarray, overlap: np.ndarray | None) -> np.ndarray:
+        """The failure model's probability that each action loses the tracker (its inputs as :meth:`action_q`'s).
+
+        :raises RuntimeError: on a planner whose model has no failure model.
+        """
+        if self.failure is None:
+            raise RuntimeError(f"the {self.name} planner's model has no failure model")
+        kept = np.zeros(len(self.actions)) if overlap is None else overlap
+        return np.asarray(self.model.failure_probabilities(with_overlap(observation_vector(observation), kept)))
 
     def predicted_overlap(self, pose: np.ndarray, keypoints: np.ndarray | None) -> np.ndarray | None:
         """ΔFOV each action is predicted to keep, from the believed ``pose`` and the tracker's inlier
@@ -255,8 +268,11 @@ class SlamSafePlanner(RegularPlanner):
             predicted[:, _DELTA_FOV] = np.minimum(overlap, FOV_CAP) / FOV_CAP
         if self._cells:
             after = np.zeros((len(self.actions),) * 2) if overlap_after is None else overlap_after
-            rows = np.asarray(self.model.q_values(with_overlap(predicted, after)), dtype=float)
-            return (rows >= self.threshold) & self._smooth_pairs
+            inputs = with_overlap(predicted, after)
+            safe = np.asarray(self.model.q_values(inputs), dtype=float) >= self.threshold
+            if self.failure is not None:
+                safe &= self.model.failure_probabilities(inputs) <= self.failure.threshold
+            return safe & self._smooth_pairs
         vectorised = getattr(self.discretizer, "states", None)
         if vectorised is not None:
             states = np.asarray(vectorised(predicted), dtype=np.int64)
@@ -311,8 +327,11 @@ class SlamSafePlanner(RegularPlanner):
         wants_overlap = self.min_overlap is not None or (self.use_q and (self.look_ahead or self._cells))
         overlap = self.predicted_overlap(pose, keypoints) if wants_overlap else None
         q = self.action_q(observation, overlap) if self.use_q else None
+        loss = self.loss_probability(observation, overlap) if self.failure is not None else None
         smooth = self.smooth(observation)
         allowed_q = q >= self.threshold if q is not None else np.ones(len(self.actions), dtype=bool)
+        if loss is not None:
+            allowed_q &= loss <= self.failure.threshold
         if allowed_q[smooth].any():  # else no motion Q allows keeps the turn: Q alone gates
             allowed_q &= smooth
         is_safe = allowed_q.copy()
@@ -325,11 +344,16 @@ class SlamSafePlanner(RegularPlanner):
             allowed_q = np.flatnonzero(allowed_q)
             action = int(allowed_q[np.argmax(overlap[allowed_q])])
             reason = f"unsafe: no action keeps {self.min_overlap} features; kept the most ({overlap[action]})"
+        elif not is_safe.any() and loss is not None:  # Q or the failure model left no action allowed
+            action = int(ranked[np.argmin(loss[ranked])])  # the best aligned of the least likely to lose it
+            reason = f"unsafe: Q and the failure model allow no action; took the least P(loss)={loss[action]:.3f}"
         elif not is_safe.any():  # only Q can leave no action allowed
             action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
             reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
         else:
-            action, reason = self._safe_choice(observation, pose, keypoints, q, overlap, smooth, is_safe, preferred)
+            action, reason = self._safe_choice(
+                observation, pose, keypoints, q, overlap, smooth, is_safe, preferred, loss
+            )
         self._detoured = action != preferred
         self._remember(pose, action)
         return Decision(action, preferred, preferred_safe, reason, None if q is None else float(q[action]), replanned)
@@ -344,8 +368,12 @@ class SlamSafePlanner(RegularPlanner):
         smooth: np.ndarray,
         is_safe: np.ndarray,
         preferred: int,
+        loss: np.ndarray | None = None,
     ) -> tuple[int, str]:
-        """The safe action of least path cost, and why it was chosen."""
+        """The safe action of least path cost, and why it was chosen.
+
+        With a failure model, an action's cost adds its predicted loss probability times the global path's
+        length: a lost tracker forfeits the whole route, so that is the expected path a loss costs."""
         if self.look_ahead:
             # Plan as if every later step must be safe too, from the state its motion leads to: a
             # path-following action whose plan needs a motion the robot will refuse (a sharp turn
@@ -365,18 +393,25 @@ class SlamSafePlanner(RegularPlanner):
         # seeds 100-119 pricing their predicted Q too lengthened the routes and lost more runs.
         ranks_by_q = q is not None and self.risk_weight > 0
         ranked_costs = gated + self.risk_weight * self.risk(q) if ranks_by_q else gated
+        if loss is not None:
+            ranked_costs = ranked_costs + self.path.length * loss
         action, gated_action = (int(safe[np.argmin(c[safe])]) for c in (ranked_costs, gated))
         d, turn = self.actions.directions[action], self.actions.turns_deg[action]
         motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
         preferred_safe = bool(is_safe[preferred])
         if action == preferred:
             return action, "follow path"
+        if preferred_safe and gated_action == preferred and loss is not None:
+            odds = f"P(loss)={loss[action]:.3f} against the path's {loss[preferred]:.3f}"
+            return action, f"{motion} is less likely to lose the tracker: {odds}"
         if preferred_safe and gated_action == preferred:
             return action, f"Q rates {motion} safer: Q={q[action]:.3f} against the path's {q[preferred]:.3f}"
         if preferred_safe:
             return action, f"the path ahead needs unsafe motions; safe plan {motion}"
         if q is not None and q[preferred] < self.threshold:
             return action, f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
+        if loss is not None and loss[preferred] > self.failure.threshold:
+            return action, f"unsafe: P(loss)={loss[preferred]:.3f} > {self.failure.threshold:.3f}; safe detour {motion}"
         if not smooth[preferred]:
             change = f"its turn changes the last by more than {self.max_turn_change:g} deg"
             return action, f"unsafe: {change}; safe detour {motion}"

@@ -1,0 +1,132 @@
+"""A failure model: the probability that an action loses the tracker, fitted to logged transitions.
+
+A :class:`~sb3_slamirl.policies.CellQ` learns one value per cell from the transitions that fall in it; with a
+few thousand transitions that is a few dozen per cell, too few to tell a step that loses the tracker once in a
+hundred from one that loses it once in twenty. A logistic regression over the pairs' unbinned features pools
+every transition: its inputs are what the cells are cut from (the discretiser's ``action_features``: tracked
+points, reversal, change of turn, share of inliers kept), the tracked points on a log scale, expanded to all
+their products up to degree 3 and standardised. Fitting is scikit-learn's; the model keeps only arrays
+(the scaler's and the regression's), so it saves beside a ``CellQ`` without pickle.
+
+Like the other learners it knows nothing of SLAM: the features and the labels come from its caller.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
+
+DEGREE = 3
+"""Degree of the features' products: out of sample (5 folds of whole episodes, the full profile's 4,000
+transitions) degree 3 separated failing steps best (ROC AUC 0.86, against 0.84 for degree 2 and 0.81 linear)."""
+
+
+def _expand(features: np.ndarray, degree: int) -> np.ndarray:
+    from sklearn.preprocessing import PolynomialFeatures
+
+    x = np.asarray(features, dtype=np.float64).copy()
+    x[..., 0] = np.log1p(np.maximum(x[..., 0], 0.0))  # tracked points: a loss is likelier per point missing at few
+    flat = x.reshape(-1, x.shape[-1])
+    expanded = PolynomialFeatures(degree, include_bias=False).fit_transform(flat)
+    return expanded.reshape(*x.shape[:-1], -1)
+
+
+@dataclass
+class FailureModel:
+    """``P(loss | features)`` by logistic regression, and the threshold above which an action is unsafe.
+
+    :param degree: degree of the feature products.
+    :param mean: the standardiser's mean of the expanded features.
+    :param scale: its scale.
+    :param coef: the regression's coefficients.
+    :param intercept: its intercept.
+    :param threshold: actions with a predicted loss probability above this are unsafe: chosen on the training
+        transitions by Youden's J (:func:`~sb3_slamirl.threshold.choose_threshold`).
+    :param youden_j: J at that threshold, in sample.
+    """
+
+    degree: int
+    mean: np.ndarray
+    scale: np.ndarray
+    coef: np.ndarray
+    intercept: float
+    threshold: float
+    youden_j: float
+
+    @classmethod
+    def fit(cls, features: Any, failed: Any, degree: int = DEGREE) -> FailureModel:
+        """Fit to the features of the actions taken ``(N, k)`` and whether each lost the tracker ``(N,)``.
+
+        :raises ValueError: mismatched or non-finite input, or labels of one class only.
+        """
+        from sklearn.linear_model import LogisticRegression
+        from sklearn.preprocessing import StandardScaler
+
+        x = np.asarray(features, dtype=np.float64)
+        y = np.asarray(failed, dtype=bool).reshape(-1)
+        if x.ndim != 2 or len(x) != len(y) or not len(y):
+            raise ValueError(f"need features (N, k) and N labels, got {x.shape} and {y.shape}")
+        if not np.isfinite(x).all():
+            raise ValueError(f"{int((~np.isfinite(x)).any(axis=1).sum())} transitions have non-finite features")
+        if y.all() or not y.any():
+            raise ValueError(f"a failure model needs failing and surviving transitions, got {int(y.sum())} of {len(y)}")
+        expanded = _expand(x, degree)
+        scaler = StandardScaler().fit(expanded)
+        regression = LogisticRegression(max_iter=5000).fit(scaler.transform(expanded), y)
+        model = cls(degree, scaler.mean_, scaler.scale_, regression.coef_.reshape(-1),
+                    float(regression.intercept_[0]), 1.0, 0.0)  # fmt: skip
+        choice = model.choose_threshold(x, y)
+        model.threshold, model.youden_j = choice.threshold, choice.youden_j
+        return model
+
+    def probabilities(self, features: Any) -> np.ndarray:
+        """Predicted loss probability of each row of ``features`` ``(..., k)``: shape ``(...)``."""
+        z = (_expand(np.asarray(features, dtype=np.float64), self.degree) - self.mean) / self.scale
+        return 1.0 / (1.0 + np.exp(-(z @ self.coef + self.intercept)))
+
+    def choose_threshold(self, features: Any, failed: Any) -> ThresholdChoice:
+        """Youden's J on the predicted probabilities: the probability above which an action is unsafe."""
+        choice = choose_threshold(-self.probabilities(features), failed)  # a high probability is the low "Q"
+        return ThresholdChoice(**{**choice.to_dict(), "threshold": -choice.threshold})
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Its parameters as arrays, for a ``.npz`` (:meth:`from_arrays` rebuilds it)."""
+        return {
+            "failure_degree": np.array(self.degree),
+            "failure_mean": self.mean,
+            "failure_scale": self.scale,
+            "failure_coef": self.coef,
+            "failure_intercept": np.array(self.intercept),
+            "failure_threshold": np.array(self.threshold),
+            "failure_youden_j": np.array(self.youden_j),
+        }
+
+    @classmethod
+    def from_arrays(cls, arrays: Any) -> FailureModel:
+        """The model :meth:`to_arrays` wrote.
+
+        :raises ValueError: missing, mis-shaped or non-finite parameters.
+        """
+        try:
+            model = cls(
+                int(arrays["failure_degree"]),
+                np.asarray(arrays["failure_mean"], dtype=np.float64),
+                np.asarray(arrays["failure_scale"], dtype=np.float64),
+                np.asarray(arrays["failure_coef"], dtype=np.float64),
+                float(arrays["failure_intercept"]),
+                float(arrays["failure_threshold"]),
+                float(arrays["failure_youden_j"]),
+            )
+        except KeyError as err:
+            raise ValueError(f"failure model parameter {err} is missing") from err
+        n = len(model.coef)
+        if model.mean.shape != (n,) or model.scale.shape != (n,):
+            raise ValueError(f"failure model arrays disagree: {model.mean.shape}, {model.scale.shape}, ({n},)")
+        values = (model.mean, model.scale, model.coef, model.intercept, model.threshold)
+        if not all(np.isfinite(v).all() for v in values):
+            raise ValueError("failure model parameters must be finite")
+        return model
