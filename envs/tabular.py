@@ -390,7 +390,7 @@ class CellDiscretizer:
         :raises ValueError: a wrong shape, or NaN in the fields read.
         """
         features, single = self._pair_features(inputs)
-        count, reversal, change, kept = (features[..., k] for k in range(4))
+        count, reversal, change, kept = (features[..., k] for k in range(4))  # the kept count is not a cell's
         tracked = np.searchsorted(self.inlier_edges, count[:, 0], side="left")
         turn = np.searchsorted(self.turn_change_edges_deg, change, side="left")
         overlap = np.searchsorted(self.kept_edges, kept, side="left")
@@ -399,10 +399,10 @@ class CellDiscretizer:
         return cells[0] if single else cells
 
     def action_features(self, inputs: Any) -> np.ndarray:
-        """What the cells are cut from, unbinned: ``(N, 74, 4)`` (``(74, 4)`` for one input), per action the
-        tracked points, whether it reverses the last direction (0 or 1), its change of turn in degrees and the
-        share of the inliers it is predicted to keep (the inputs of a
-        :class:`~sb3_slamirl.policies.FailureModel`).
+        """What the cells are cut from, unbinned, and the count kept: ``(N, 74, 5)`` (``(74, 5)`` for one input),
+        per action the tracked points, whether it reverses the last direction (0 or 1), its change of turn in
+        degrees, the share of the inliers it is predicted to keep and their count (the inputs of a
+        :class:`~sb3_slamirl.policies.FailureModel`: the tracker needs a count of inliers, whatever their share).
 
         :param inputs: :func:`with_overlap` rows ``(N, 88)``, or one ``(88,)``.
         :raises ValueError: a wrong shape, or NaN in the fields read.
@@ -423,7 +423,8 @@ class CellDiscretizer:
         last_direction = np.where(obs[:, _LAST_DIRECTION] < 0, -1.0, 1.0)
         reversal = (self._directions[None, :] != last_direction[:, None]).astype(np.float64)
         counts = np.broadcast_to(count[:, None], reversal.shape)
-        return np.stack([counts, reversal, self._turn_change(obs), _kept(lap, count)], axis=-1), single
+        kept = _kept(lap, count)
+        return np.stack([counts, reversal, self._turn_change(obs), kept, kept * counts], axis=-1), single
 
     def cell_features(self) -> np.ndarray:
         """Regression features of every cell ``(n_cells, k)``: one-hot codes of its four bins, and their

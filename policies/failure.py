@@ -4,8 +4,8 @@ A :class:`~sb3_slamirl.policies.CellQ` learns one value per cell from the transi
 few thousand transitions that is a few dozen per cell, too few to tell a step that loses the tracker once in a
 hundred from one that loses it once in twenty. A logistic regression over the pairs' unbinned features pools
 every transition: its inputs are what the cells are cut from (the discretiser's ``action_features``: tracked
-points, reversal, change of turn, share of inliers kept), the tracked points on a log scale, expanded to all
-their products up to degree 3 and standardised. Fitting is scikit-learn's; the model keeps only arrays
+points, reversal, change of turn, share of inliers kept) and the count kept, the counts on a log scale,
+expanded to all their products up to degree 3 and standardised. Fitting is scikit-learn's; the model keeps only arrays
 (the scaler's and the regression's), so it saves beside a ``CellQ`` without pickle.
 
 Like the other learners it knows nothing of SLAM: the features and the labels come from its caller.
@@ -18,18 +18,20 @@ from typing import Any
 
 import numpy as np
 
-from sb3_slamirl.threshold import ThresholdChoice, choose_threshold
-
 DEGREE = 3
 """Degree of the features' products: out of sample (5 folds of whole episodes, the full profile's 4,000
-transitions) degree 3 separated failing steps best (ROC AUC 0.86, against 0.84 for degree 2 and 0.81 linear)."""
+transitions) degree 3 separated failing steps best (ROC AUC 0.875, against 0.863 for degree 2)."""
+
+COUNT_COLUMNS = (0, 4)
+"""Columns of the features that are counts (tracked points, inliers kept), taken on a log scale."""
 
 
 def _expand(features: np.ndarray, degree: int) -> np.ndarray:
     from sklearn.preprocessing import PolynomialFeatures
 
     x = np.asarray(features, dtype=np.float64).copy()
-    x[..., 0] = np.log1p(np.maximum(x[..., 0], 0.0))  # tracked points: a loss is likelier per point missing at few
+    counts = [k for k in COUNT_COLUMNS if k < x.shape[-1]]
+    x[..., counts] = np.log1p(np.maximum(x[..., counts], 0.0))  # a point missing matters more among few
     flat = x.reshape(-1, x.shape[-1])
     expanded = PolynomialFeatures(degree, include_bias=False).fit_transform(flat)
     return expanded.reshape(*x.shape[:-1], -1)
@@ -37,16 +39,15 @@ def _expand(features: np.ndarray, degree: int) -> np.ndarray:
 
 @dataclass
 class FailureModel:
-    """``P(loss | features)`` by logistic regression, and the threshold above which an action is unsafe.
+    """``P(loss | features)`` by logistic regression.
 
     :param degree: degree of the feature products.
     :param mean: the standardiser's mean of the expanded features.
     :param scale: its scale.
     :param coef: the regression's coefficients.
     :param intercept: its intercept.
-    :param threshold: actions with a predicted loss probability above this are unsafe: chosen on the training
-        transitions by Youden's J (:func:`~sb3_slamirl.threshold.choose_threshold`).
-    :param youden_j: J at that threshold, in sample.
+    :param step_risk: the loss probability of a step that takes the safest action, averaged over the training
+        states (:meth:`with_step_risk`): what one more step of a route costs; NaN until set.
     """
 
     degree: int
@@ -54,8 +55,7 @@ class FailureModel:
     scale: np.ndarray
     coef: np.ndarray
     intercept: float
-    threshold: float
-    youden_j: float
+    step_risk: float = float("nan")
 
     @classmethod
     def fit(cls, features: Any, failed: Any, degree: int = DEGREE) -> FailureModel:
@@ -77,21 +77,25 @@ class FailureModel:
         expanded = _expand(x, degree)
         scaler = StandardScaler().fit(expanded)
         regression = LogisticRegression(max_iter=5000).fit(scaler.transform(expanded), y)
-        model = cls(degree, scaler.mean_, scaler.scale_, regression.coef_.reshape(-1),
-                    float(regression.intercept_[0]), 1.0, 0.0)  # fmt: skip
-        choice = model.choose_threshold(x, y)
-        model.threshold, model.youden_j = choice.threshold, choice.youden_j
-        return model
+        return cls(degree, scaler.mean_, scaler.scale_, regression.coef_.reshape(-1), float(regression.intercept_[0]))
 
     def probabilities(self, features: Any) -> np.ndarray:
         """Predicted loss probability of each row of ``features`` ``(..., k)``: shape ``(...)``."""
-        z = (_expand(np.asarray(features, dtype=np.float64), self.degree) - self.mean) / self.scale
+        expanded = _expand(np.asarray(features, dtype=np.float64), self.degree)
+        if expanded.shape[-1] != len(self.coef):
+            raise ValueError(f"features of shape {np.shape(features)} do not fit a failure model of "
+                             f"{len(self.coef)} expanded features")  # fmt: skip
+        z = (expanded - self.mean) / self.scale
         return 1.0 / (1.0 + np.exp(-(z @ self.coef + self.intercept)))
 
-    def choose_threshold(self, features: Any, failed: Any) -> ThresholdChoice:
-        """Youden's J on the predicted probabilities: the probability above which an action is unsafe."""
-        choice = choose_threshold(-self.probabilities(features), failed)  # a high probability is the low "Q"
-        return ThresholdChoice(**{**choice.to_dict(), "threshold": -choice.threshold})
+    def with_step_risk(self, every_action: Any) -> FailureModel:
+        """Set :attr:`step_risk` from the features of every action in each training state ``(N, n_actions, k)``:
+        the mean over the states of the least predicted loss probability. Returns self."""
+        risk = float(np.mean(self.probabilities(every_action).min(axis=-1)))
+        if not 0.0 < risk < 1.0:
+            raise ValueError(f"the safest actions' mean loss probability must lie in (0, 1), got {risk}")
+        self.step_risk = risk
+        return self
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Its parameters as arrays, for a ``.npz`` (:meth:`from_arrays` rebuilds it)."""
@@ -101,8 +105,7 @@ class FailureModel:
             "failure_scale": self.scale,
             "failure_coef": self.coef,
             "failure_intercept": np.array(self.intercept),
-            "failure_threshold": np.array(self.threshold),
-            "failure_youden_j": np.array(self.youden_j),
+            "failure_step_risk": np.array(self.step_risk),
         }
 
     @classmethod
@@ -118,15 +121,16 @@ class FailureModel:
                 np.asarray(arrays["failure_scale"], dtype=np.float64),
                 np.asarray(arrays["failure_coef"], dtype=np.float64),
                 float(arrays["failure_intercept"]),
-                float(arrays["failure_threshold"]),
-                float(arrays["failure_youden_j"]),
+                float(arrays["failure_step_risk"]),
             )
         except KeyError as err:
             raise ValueError(f"failure model parameter {err} is missing") from err
         n = len(model.coef)
         if model.mean.shape != (n,) or model.scale.shape != (n,):
             raise ValueError(f"failure model arrays disagree: {model.mean.shape}, {model.scale.shape}, ({n},)")
-        values = (model.mean, model.scale, model.coef, model.intercept, model.threshold)
+        values = (model.mean, model.scale, model.coef, model.intercept)
         if not all(np.isfinite(v).all() for v in values):
             raise ValueError("failure model parameters must be finite")
+        if not 0.0 < model.step_risk < 1.0:
+            raise ValueError(f"failure model step_risk must lie in (0, 1), got {model.step_risk}")
         return model

@@ -51,14 +51,20 @@ LADDER: tuple[LadderRow, ...] = (
     LadderRow(
         "learnt",
         "learnt",
-        "the IRL reward's Q over turn change, reversal, predicted overlap, tracked points, and a failure model of "
-        "the same features; no rule",
+        "the IRL reward's Q over turn change, reversal, predicted overlap, tracked points gates; a failure model "
+        "of the same features prices each action's loss probability; no rule",
     ),
     LadderRow(
         "learnt --no-q",
         "learnt",
         "learnt without its Q and failure model: what is left is the look-ahead and loop memory",
         PLANNER_SAFETY["learnt"].without(("q",)),
+    ),
+    LadderRow(
+        "learnt --no-failure-model",
+        "learnt",
+        "learnt without its failure model: the IRL reward's Q gates, nothing prices",
+        PLANNER_SAFETY["learnt"].without(("failure_model",)),
     ),
     LadderRow("learnt+rules", "learnt", "learnt with the hand rules: turn rule, overlap gate, Q ranking", Safety()),
     LadderRow("oracle", "oracle", "upper bound: drives on the truth and simulates its moves; not a robot"),

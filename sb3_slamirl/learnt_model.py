@@ -10,9 +10,11 @@ Algorithm 2's reward is the expert on that state (``learnt_expert.npz``), so tha
 equal terms. Beside the Q, the same transitions fit a :class:`~sb3_slamirl.policies.FailureModel`: the
 probability that an action loses the tracker, by logistic regression over the unbinned features the cells are
 cut from, which pools every transition where a cell has only its own few dozen. The ``learnt`` planner gates by
-the two alone, each threshold chosen on the training transitions by Youden's J
-(:func:`~sb3_slamirl.artifacts.threshold_from_transitions`, :meth:`FailureModel.choose_threshold`), and prices
-each action's loss probability at the global path's length, what a loss forfeits.
+the Q, its threshold chosen on the training transitions by Youden's J
+(:func:`~sb3_slamirl.artifacts.threshold_from_transitions`), and adds to each action's path cost its predicted
+loss probability in steps of the safest action's: a step costs the loss probability of the safest action,
+averaged over the logged states, so a route is priced by the losses it is expected to suffer. No number of
+it is set by hand.
 """
 
 from __future__ import annotations
@@ -82,16 +84,22 @@ def learn_cell_model(
     return model, report
 
 
-def learn_failure_model(data: Any, discretizer: CellDiscretizer) -> FailureModel:
+def learn_failure_model(data: Any, discretizer: CellDiscretizer) -> tuple[FailureModel, float]:
     """The :class:`FailureModel` of the logged transitions: whether each action taken lost the tracker, from
-    the features its cell is cut from (``discretizer.action_features``).
+    the features its cell is cut from (``discretizer.action_features``), with the price of a step set from
+    every action of each logged state (:meth:`FailureModel.with_step_risk`), and its ROC AUC on them.
 
     :param data: logged transitions with ``predicted_overlap``.
     :param discretizer: the learnt model's discretiser.
     """
+    from sklearn.metrics import roc_auc_score
+
     before, _ = inputs(data)
-    taken = discretizer.action_features(before)[np.arange(len(before)), np.asarray(data.actions, dtype=np.int64)]
-    return FailureModel.fit(taken, np.asarray(data.terminations, dtype=bool))
+    every_action = discretizer.action_features(before)
+    taken = every_action[np.arange(len(before)), np.asarray(data.actions, dtype=np.int64)]
+    failed = np.asarray(data.terminations, dtype=bool)
+    model = FailureModel.fit(taken, failed).with_step_risk(every_action)
+    return model, float(roc_auc_score(failed, model.probabilities(taken)))
 
 
 def write_learnt_models(
@@ -114,7 +122,7 @@ def write_learnt_models(
     data = load_transitions(resolve_dataset(data_dir))
     failure, gamma = expert_failure_model(expert_dir, expert), float(expert["gamma"])
     learnt, report = learn_cell_model(data, summary["best_weights"], gamma, failure)
-    learnt.failure = learn_failure_model(data, learnt.discretizer)
+    learnt.failure, failure_auc = learn_failure_model(data, learnt.discretizer)
     expert_model, expert_report = learn_cell_model(data, None, gamma, failure)
     choice = threshold_from_transitions(learnt, data, learnt.discretizer)
     paths = {"learnt": learnt.save(Path(irl_dir) / LEARNT_MODEL), "learnt-expert": expert_model.save(
@@ -130,8 +138,8 @@ def write_learnt_models(
             "sweeps": report.n_sweeps,
             "threshold": choice.threshold,
             "youden_j": choice.youden_j,
-            "failure_threshold": learnt.failure.threshold,
-            "failure_youden_j": learnt.failure.youden_j,
+            "failure_roc_auc": failure_auc,
+            "failure_step_risk": learnt.failure.step_risk,
             "discretizer": learnt.discretizer.to_dict(),
         },
     )

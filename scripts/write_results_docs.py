@@ -35,6 +35,7 @@ PLANNER_ORDER = (
     "rules",
     "learnt",
     "learnt --no-q",
+    "learnt --no-failure-model",
     "learnt+rules",
     "oracle",
 )

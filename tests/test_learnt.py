@@ -16,7 +16,7 @@ from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import CellDiscretizer, with_overlap
 from sb3_slamirl.learnt_model import learn_cell_model
 from sb3_slamirl.navigation.planners import SlamSafePlanner
-from sb3_slamirl.policies import CellQ
+from sb3_slamirl.policies import CellQ, FailureModel
 
 LAST_DIRECTION, LAST_TURN = OBSERVATION_NAMES.index("odom_direction"), OBSERVATION_NAMES.index("odom_turn")
 TRACKED = OBSERVATION_NAMES.index("tracked_points")
@@ -187,3 +187,76 @@ def test_the_learnt_planner_refuses_what_its_cells_rate_unsafe():
     assert decision.reason.startswith("unsafe: Q=")
     with pytest.raises(ValueError, match="covisibility predictor"):
         SlamSafePlanner(spec, (2.0, 8.0), actions, 1.0, model, cells, 0.0)
+
+
+def test_the_failure_model_learns_which_pairs_lose_the_tracker_and_saves_beside_the_q(tmp_path):
+    cells = CellDiscretizer(inlier_edges=[100], turn_change_edges_deg=[10, 20], kept_edges=[0.4])
+    rng = np.random.default_rng(0)
+    n = 3000
+    tracked, kept = rng.integers(20, 400, n), rng.uniform(0, 1, n)
+    features = np.column_stack([tracked, rng.integers(0, 2, n), rng.uniform(0, 54, n), kept, tracked * kept])
+    # Loss likelier with a larger change of turn and a smaller share kept, as on the tracker.
+    logit = -5.0 + 0.12 * features[:, 2] - 3.0 * features[:, 3]
+    failed = rng.random(n) < 1.0 / (1.0 + np.exp(-logit))
+    failure = FailureModel.fit(features, failed).with_step_risk(features.reshape(60, 50, 5))
+    assert failure.step_risk < failed.mean()  # the safest of 50 actions is safer than the average one
+    changes = np.array([0.0, 15.0, 30.0, 45.0])
+    p = failure.probabilities(np.array([[200, 0, change, 0.8, 160] for change in changes]))
+    truth = 1.0 / (1.0 + np.exp(5.0 - 0.12 * changes + 3.0 * 0.8))
+    assert np.all(np.diff(p) > 0)
+    np.testing.assert_allclose(p, truth, atol=0.03)
+    little, most = failure.probabilities(np.array([[200, 0, 10.0, 0.1, 20], [200, 0, 10.0, 0.9, 180]]))
+    assert little > most
+
+    model = CellQ(cells, 0.9, failure=failure)
+    model.q_table[:] = rng.normal(size=cells.n_cells)
+    inputs = with_overlap(np.stack([_obs(last_turn_deg=0.0), _obs(last_turn_deg=27.0)]), np.full((2, N_ACTIONS), 150))
+    loaded = CellQ.load(model.save(tmp_path / "learnt"))
+    np.testing.assert_allclose(loaded.failure_probabilities(inputs), model.failure_probabilities(inputs))
+    straight, right_27 = 18, 0  # from a straight step, turning 27° changes the turn most
+    assert loaded.failure_probabilities(inputs)[0, right_27] > loaded.failure_probabilities(inputs)[0, straight]
+    np.testing.assert_array_equal(loaded.failure.coef, failure.coef)
+
+    with pytest.raises(ValueError, match="failing and surviving"):
+        FailureModel.fit(features, np.zeros(n, dtype=bool))
+    with pytest.raises(ValueError, match="non-finite"):
+        FailureModel.fit(np.where(np.arange(n)[:, None] == 3, np.nan, features), failed)
+    with pytest.raises(ValueError, match="step_risk"):
+        FailureModel.from_arrays({**failure.to_arrays(), "failure_step_risk": np.array(np.nan)})
+    with pytest.raises(ValueError, match="do not fit"):
+        failure.probabilities(np.zeros((3, 4)))
+    with pytest.raises(RuntimeError, match="no failure model"):
+        CellQ(cells).failure_probabilities(inputs)
+
+
+def test_the_learnt_planner_prices_what_its_failure_model_predicts_loses_the_tracker():
+    spec = MapSpec("open", [Wall((0, 0), (10, 0), "poster0"), Wall((10, 0), (10, 10), "poster1")], (0, 10, 0, 10))
+    cells = CellDiscretizer(inlier_edges=[100], turn_change_edges_deg=[15], kept_edges=[0.1])
+    # A failure model that knows only the change of turn: every change over 15° loses the tracker.
+    rng = np.random.default_rng(1)
+    tracked, kept = rng.integers(20, 400, 2000), rng.uniform(0, 1, 2000)
+    features = np.column_stack([tracked, rng.integers(0, 2, 2000), rng.uniform(0, 54, 2000), kept, tracked * kept])
+    failed = (features[:, 2] > 15.0) & (rng.random(2000) < 0.9)
+    failure = FailureModel.fit(features, failed).with_step_risk(features.reshape(40, 50, 5))
+    model = CellQ(cells, failure=failure)  # a Q of zeros: it allows every action
+    actions = ActionTable(np.repeat([1.0, -1.0], 37), np.tile(TURNS_DEG, 2))
+    K = np.array([[277.0, 0.0, 160.0], [0.0, 277.0, 120.0], [0.0, 0.0, 1.0]])
+    planner = SlamSafePlanner(
+        spec, (2.0, 8.0), actions, 1.0, model, cells, -1.0, covisibility=CovisibilityPredictor(spec, K, (320, 240)),
+        min_overlap=None, max_turn_change=None, risk_weight=0.0,
+    )  # fmt: skip
+    obs = _obs(last_direction=1.0, last_turn_deg=-13.5)
+    keypoints = np.random.default_rng(0).uniform([20, 20], [300, 220], size=(60, 2))
+    pose = np.array([5.0, 2.0, np.radians(60.0)])
+    decision = planner.act(obs, pose, keypoints)
+    loss = planner.loss_probability(obs, planner.predicted_overlap(pose, keypoints))
+    # The path asks for a hard left turn: allowed by Q, but a loss would forfeit the whole route.
+    assert actions.turns_deg[decision.preferred] > 1.5 and decision.safe
+    assert decision.action != decision.preferred and loss[decision.action] < loss[decision.preferred] / 2
+    assert "less likely to lose the tracker" in decision.reason, decision.reason
+    assert planner.settings()["failure_model"]
+    without = SlamSafePlanner(
+        spec, (2.0, 8.0), actions, 1.0, CellQ(cells), cells, -1.0, covisibility=planner.covisibility,
+        min_overlap=None, max_turn_change=None, risk_weight=0.0,
+    )  # fmt: skip
+    assert without.act(obs, pose, keypoints).action == decision.preferred  # the same Q without it follows the path

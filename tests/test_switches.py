@@ -137,7 +137,8 @@ def test_each_switch_is_recorded_and_switching_a_part_off_changes_only_it():
         off = base.without((part,)).settings()
         changed = {k for k in off if off[k] != base.settings()[k]}
         expected = {
-            "q": {"use_q", "risk_weight"},
+            "q": {"use_q", "risk_weight", "failure_model"},
+            "failure_model": {"failure_model"},
             "turn_rule": {"max_turn_change"},
             "overlap_gate": {"min_overlap"},
             "risk_ranking": {"risk_weight"},

@@ -36,6 +36,7 @@ from sb3_slamirl.navigation.run import MODEL_OF, PLANNER_SAFETY, PLANNERS, SAFET
 _DEFAULTS = {name: p.default for name, p in inspect.signature(navigate).parameters.items()}  # written once, there
 _PART_HELP = {
     "q": "the learnt Q: it neither gates nor ranks, and no model is loaded",
+    "failure_model": "the learnt model's failure model: it prices no action's loss probability",
     "turn_rule": "the change-of-turn rule",
     "overlap_gate": "the predicted-overlap gate",
     "risk_ranking": "Q's ranking of the safe actions",

@@ -74,7 +74,7 @@ marked spot knows it to a few centimetres and degrees. Drawn from the run's seed
 start prior has this spread."""
 CAMERA_SETTINGS = ("width", "height", "frames_per_step")
 """Env settings taken from the collection's ``config.json``, so that Q meets the ΔFOV statistics it was learnt on."""
-SAFETY_PARTS = ("q", "turn_rule", "overlap_gate", "risk_ranking", "look_ahead", "loop_memory")
+SAFETY_PARTS = ("q", "failure_model", "turn_rule", "overlap_gate", "risk_ranking", "look_ahead", "loop_memory")
 """The parts of a SLAM-safe decision that :meth:`Safety.without` switches off (``slamirl navigate --no-...``)."""
 
 
@@ -90,6 +90,8 @@ class Safety:
         Ranking is Q's, so it must be 0 without Q.
     :param look_ahead: plan the detour over steps that are all safe; False: the paper's best-aligned safe action.
     :param loop_memory: penalise repeating a move from a pose left before.
+    :param failure_model: the model's failure model, where it has one (:class:`~sb3_slamirl.policies.CellQ`'s
+        ``failure``), prices each action's predicted loss probability; False: it takes no part.
     """
 
     use_q: bool = True
@@ -98,6 +100,7 @@ class Safety:
     risk_weight: float = RISK_WEIGHT
     look_ahead: bool = True
     loop_memory: bool = True
+    failure_model: bool = True
 
     def __post_init__(self) -> None:
         if not self.use_q and self.risk_weight != 0:
@@ -113,7 +116,8 @@ class Safety:
         if unknown:
             raise ValueError(f"unknown safety parts {unknown}; valid choices: {list(SAFETY_PARTS)}")
         off = {
-            "q": {"use_q": False, "risk_weight": 0.0},
+            "q": {"use_q": False, "risk_weight": 0.0, "failure_model": False},
+            "failure_model": {"failure_model": False},
             "turn_rule": {"max_turn_change": None},
             "overlap_gate": {"min_overlap": None},
             "risk_ranking": {"risk_weight": 0.0},
@@ -139,8 +143,8 @@ PLANNER_SAFETY: dict[str, Safety] = {
     "learnt": Safety().without(("turn_rule", "overlap_gate", "risk_ranking")),
 }
 """Each SLAM-safe planner's default :class:`Safety`: the paper's planner has the Q gate alone; ``rules`` has no Q;
-``learnt`` has no hand rule: its Q (:mod:`sb3_slamirl.learnt_model`), gating the first step and the safe
-look-ahead, decides alone."""
+``learnt`` has no hand rule: its model (:mod:`sb3_slamirl.learnt_model`) decides alone, its Q gating the first
+step and the safe look-ahead, its failure model pricing each first step's loss probability."""
 
 
 @dataclass
@@ -324,6 +328,7 @@ def build_planner(
         use_q=safety.use_q,
         look_ahead=safety.look_ahead,
         loop_memory=safety.loop_memory,
+        failure_model=safety.failure_model,
     )
 
 

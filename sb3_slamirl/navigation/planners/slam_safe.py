@@ -8,7 +8,8 @@ from the path, it replans from where it believes it is.
 Beyond the paper's Q gate a decision has parts that each can be switched off exactly (off: it takes no
 part in the decision), and every run records which were on: Q itself (``use_q``), the change-of-turn
 rule (``max_turn_change``), the predicted-overlap gate (``min_overlap``), Q's ranking of the safe actions
-(``risk_weight``), the safe look-ahead (``look_ahead``) and the loop memory (``loop_memory``).
+(``risk_weight``), the safe look-ahead (``look_ahead``), the loop memory (``loop_memory``) and, for a model
+that has one, the failure model's price on each action's loss probability (``failure_model``).
 """
 
 from __future__ import annotations
@@ -112,6 +113,9 @@ class SlamSafePlanner(RegularPlanner):
         cost, as the paper's detour does.
     :param loop_memory: back at a pose it decided at before, add a cost to the move it made there
         (:meth:`RegularPlanner._repeat_penalty`); False: no memory.
+    :param failure_model: where the model has a failure model (``model.failure``), add to each first step's
+        cost its predicted loss probability (:meth:`loss_probability`) over the failure model's ``step_risk``,
+        in steps; False: it takes no part.
     """
 
     def __init__(
@@ -136,6 +140,7 @@ class SlamSafePlanner(RegularPlanner):
         use_q: bool = True,
         look_ahead: bool = True,
         loop_memory: bool = True,
+        failure_model: bool = True,
     ) -> None:
         super().__init__(map_spec, goal, actions, step_length, waypoint_spacing, heading_weight, arrival_radius)
         if use_q and (model is None or discretizer is None or threshold is None):
@@ -166,8 +171,8 @@ class SlamSafePlanner(RegularPlanner):
         self.name = name
         # A Q over state-action cells (CellQ) reads each action's predicted ΔFOV; a table reads its state row.
         self._cells = self.use_q and hasattr(discretizer, "action_cells")
-        # Its failure model, if it has one, gates and prices each action's predicted loss probability.
-        self.failure = getattr(model, "failure", None) if self._cells else None
+        # Its failure model, if it has one, prices each action's predicted loss probability.
+        self.failure = getattr(model, "failure", None) if self._cells and failure_model else None
         if self._cells and covisibility is None:
             raise ValueError("a Q over state-action cells needs a covisibility predictor: it reads predicted overlaps")
         self._columns = (
@@ -268,11 +273,8 @@ class SlamSafePlanner(RegularPlanner):
             predicted[:, _DELTA_FOV] = np.minimum(overlap, FOV_CAP) / FOV_CAP
         if self._cells:
             after = np.zeros((len(self.actions),) * 2) if overlap_after is None else overlap_after
-            inputs = with_overlap(predicted, after)
-            safe = np.asarray(self.model.q_values(inputs), dtype=float) >= self.threshold
-            if self.failure is not None:
-                safe &= self.model.failure_probabilities(inputs) <= self.failure.threshold
-            return safe & self._smooth_pairs
+            rows = np.asarray(self.model.q_values(with_overlap(predicted, after)), dtype=float)
+            return (rows >= self.threshold) & self._smooth_pairs
         vectorised = getattr(self.discretizer, "states", None)
         if vectorised is not None:
             states = np.asarray(vectorised(predicted), dtype=np.int64)
@@ -330,8 +332,6 @@ class SlamSafePlanner(RegularPlanner):
         loss = self.loss_probability(observation, overlap) if self.failure is not None else None
         smooth = self.smooth(observation)
         allowed_q = q >= self.threshold if q is not None else np.ones(len(self.actions), dtype=bool)
-        if loss is not None:
-            allowed_q &= loss <= self.failure.threshold
         if allowed_q[smooth].any():  # else no motion Q allows keeps the turn: Q alone gates
             allowed_q &= smooth
         is_safe = allowed_q.copy()
@@ -344,9 +344,6 @@ class SlamSafePlanner(RegularPlanner):
             allowed_q = np.flatnonzero(allowed_q)
             action = int(allowed_q[np.argmax(overlap[allowed_q])])
             reason = f"unsafe: no action keeps {self.min_overlap} features; kept the most ({overlap[action]})"
-        elif not is_safe.any() and loss is not None:  # Q or the failure model left no action allowed
-            action = int(ranked[np.argmin(loss[ranked])])  # the best aligned of the least likely to lose it
-            reason = f"unsafe: Q and the failure model allow no action; took the least P(loss)={loss[action]:.3f}"
         elif not is_safe.any():  # only Q can leave no action allowed
             action = int(ranked[np.argmax(q[ranked])])  # the best aligned of the highest-Q actions
             reason = f"unsafe: no action has Q >= {self.threshold:.3f}; took the highest Q={q[action]:.3f}"
@@ -372,8 +369,9 @@ class SlamSafePlanner(RegularPlanner):
     ) -> tuple[int, str]:
         """The safe action of least path cost, and why it was chosen.
 
-        With a failure model, an action's cost adds its predicted loss probability times the global path's
-        length: a lost tracker forfeits the whole route, so that is the expected path a loss costs."""
+        With a failure model, an action's cost adds its predicted loss probability over the failure model's
+        ``step_risk``, in steps: a metre more of path is a step more, which costs the loss probability of the
+        safest action, so the cheapest plan is the one expected to lose the tracker least."""
         if self.look_ahead:
             # Plan as if every later step must be safe too, from the state its motion leads to: a
             # path-following action whose plan needs a motion the robot will refuse (a sharp turn
@@ -393,8 +391,8 @@ class SlamSafePlanner(RegularPlanner):
         # seeds 100-119 pricing their predicted Q too lengthened the routes and lost more runs.
         ranks_by_q = q is not None and self.risk_weight > 0
         ranked_costs = gated + self.risk_weight * self.risk(q) if ranks_by_q else gated
-        if loss is not None:
-            ranked_costs = ranked_costs + self.path.length * loss
+        if loss is not None:  # an action costs its expected losses, a step of path the safest step's
+            ranked_costs = ranked_costs + self.step_length * loss / self.failure.step_risk
         action, gated_action = (int(safe[np.argmin(c[safe])]) for c in (ranked_costs, gated))
         d, turn = self.actions.directions[action], self.actions.turns_deg[action]
         motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
@@ -410,8 +408,6 @@ class SlamSafePlanner(RegularPlanner):
             return action, f"the path ahead needs unsafe motions; safe plan {motion}"
         if q is not None and q[preferred] < self.threshold:
             return action, f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
-        if loss is not None and loss[preferred] > self.failure.threshold:
-            return action, f"unsafe: P(loss)={loss[preferred]:.3f} > {self.failure.threshold:.3f}; safe detour {motion}"
         if not smooth[preferred]:
             change = f"its turn changes the last by more than {self.max_turn_change:g} deg"
             return action, f"unsafe: {change}; safe detour {motion}"
