@@ -90,8 +90,12 @@ class FailureModel:
 
     def with_step_risk(self, every_action: Any) -> FailureModel:
         """Set :attr:`step_risk` from the features of every action in each training state ``(N, n_actions, k)``:
-        the mean over the states of the least predicted loss probability. Returns self."""
-        risk = float(np.mean(self.probabilities(every_action).min(axis=-1)))
+        the mean over the states of the least predicted loss probability, at least ``1 / N``: N transitions do
+        not resolve a rate below one in N, and a lower price of a step would let any risk outweigh any detour.
+        Returns self."""
+        every_action = np.asarray(every_action, dtype=np.float64)
+        safest = self.probabilities(every_action).min(axis=-1)
+        risk = max(float(np.mean(safest)), 1.0 / safest.size)
         if not 0.0 < risk < 1.0:
             raise ValueError(f"the safest actions' mean loss probability must lie in (0, 1), got {risk}")
         self.step_risk = risk

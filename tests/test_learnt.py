@@ -200,6 +200,9 @@ def test_the_failure_model_learns_which_pairs_lose_the_tracker_and_saves_beside_
     failed = rng.random(n) < 1.0 / (1.0 + np.exp(-logit))
     failure = FailureModel.fit(features, failed).with_step_risk(features.reshape(60, 50, 5))
     assert failure.step_risk < failed.mean()  # the safest of 50 actions is safer than the average one
+    # Where every state has an action rated all but safe, 60 states cannot price a step below 1 in 60.
+    no_turn_change = features.reshape(60, 50, 5) * [1, 1, 0, 1, 1]
+    assert FailureModel.fit(features, failed).with_step_risk(no_turn_change).step_risk == 1 / 60
     changes = np.array([0.0, 15.0, 30.0, 45.0])
     p = failure.probabilities(np.array([[200, 0, change, 0.8, 160] for change in changes]))
     truth = 1.0 / (1.0 + np.exp(5.0 - 0.12 * changes + 3.0 * 0.8))
@@ -255,6 +258,21 @@ def test_the_learnt_planner_prices_what_its_failure_model_predicts_loses_the_tra
     assert decision.action != decision.preferred and loss[decision.action] < loss[decision.preferred] / 2
     assert "less likely to lose the tracker" in decision.reason, decision.reason
     assert planner.settings()["failure_model"]
+    # The look-ahead's second steps are priced in the states the first lead to: after a forward step, a
+    # forward step whose turn changes it by over 15° is the risky one.
+    later = planner.next_loss(obs, planner.predicted_overlap(pose, keypoints), None)
+    forward = actions.directions > 0
+    sharp = np.abs(actions.turns_deg[:, None] - actions.turns_deg[None, :]) > 15.0
+    pairs = forward[:, None] & forward[None, :]
+    assert later.shape == (len(actions),) * 2 and later[pairs & ~sharp].max() < later[pairs & sharp].min()
+    # A plan whose every continuation after the chosen motion loses the tracker is priced out of it.
+    doomed = SlamSafePlanner(
+        spec, (2.0, 8.0), actions, 1.0, model, cells, -1.0, covisibility=planner.covisibility,
+        min_overlap=None, max_turn_change=None, risk_weight=0.0,
+    )  # fmt: skip
+    after_chosen = np.broadcast_to(np.arange(len(actions))[:, None] == decision.action, later.shape)
+    doomed.next_loss = lambda *_: after_chosen.astype(float)
+    assert doomed.act(obs, pose, keypoints).action != decision.action
     without = SlamSafePlanner(
         spec, (2.0, 8.0), actions, 1.0, CellQ(cells), cells, -1.0, covisibility=planner.covisibility,
         min_overlap=None, max_turn_change=None, risk_weight=0.0,

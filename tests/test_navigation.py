@@ -221,8 +221,21 @@ def test_looking_further_with_fewer_allowed_actions_never_costs_less() -> None:
     after_forward[ACTIONS.directions == 1] = False
     expected = follower.costs(pose, horizon=2) + DISALLOWED_PENALTY * (ACTIONS.directions == 1)
     np.testing.assert_allclose(follower.costs(pose, after_forward, 2), expected, rtol=0, atol=1e-6)
+    # A price on the later steps adds as the penalty does: a uniform one once per later step, and one on the
+    # step after a forward move to those moves alone.
+    for horizon in (2, 3):
+        priced = follower.costs(pose, gentle, horizon, np.full(n, 0.5))
+        np.testing.assert_allclose(priced, follower.costs(pose, gentle, horizon) + 0.5 * (horizon - 1), atol=1e-9)
+    after_forward_price = np.where(after_forward, 0.0, 2.0)
+    np.testing.assert_allclose(
+        follower.costs(pose, price=after_forward_price),
+        follower.costs(pose) + 2.0 * (ACTIONS.directions == 1),
+        atol=1e-9,
+    )
     with pytest.raises(ValueError, match="horizon must be at least 1, got 0"):
         follower.costs(pose, horizon=0)
+    with pytest.raises(ValueError, match="price must be finite, non-negative"):
+        follower.costs(pose, price=np.full(n, -1.0))
 
 
 def test_slam_safe_planner_breaks_a_loop_by_trying_another_move(table_one_model: TabularQ) -> None:

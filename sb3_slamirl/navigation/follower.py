@@ -191,7 +191,9 @@ class WaypointFollower:
         u /= max(float(np.hypot(*u)), 1e-9)
         self.bumps.append((float(pose[0]), float(pose[1]), float(u[0]), float(u[1])))
 
-    def costs(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
+    def costs(
+        self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2, price: np.ndarray | None = None
+    ) -> np.ndarray:
         """Cost of each action from ``pose``: lower is better aligned with the path.
 
         The cost looks ``horizon`` steps ahead: this step's cost towards the look-ahead point plus,
@@ -207,6 +209,8 @@ class WaypointFollower:
             action ``a`` (safety that depends on the last motion). A later step outside it costs
             :data:`DISALLOWED_PENALTY`, so a plan that needs one ranks after every plan that does not.
         :param horizon: steps looked ahead, at least 1.
+        :param price: a cost added to each later step, shaped as ``allowed`` (e.g. its expected loss of the
+            tracker, in metres of path); non-negative. None: none.
         :return: shape ``(n_actions,)``.
         """
         if horizon < 1:
@@ -217,6 +221,12 @@ class WaypointFollower:
         if mask.shape not in ((n,), (n, n)):
             raise ValueError(f"allowed must have shape ({n},) or ({n}, {n}), got {mask.shape}")
         penalty = np.where(np.broadcast_to(mask, (n, n)), 0.0, DISALLOWED_PENALTY)
+        if price is not None:
+            price = np.asarray(price, dtype=float)
+            if price.shape not in ((n,), (n, n)) or not (np.isfinite(price).all() and (price >= 0).all()):
+                raise ValueError(f"price must be finite, non-negative and of shape ({n},) or ({n}, {n}), got "
+                                 f"shape {price.shape}")  # fmt: skip
+            penalty = penalty + price
         targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
         first, cost1 = self._step_cost(pose, *targets[0])
         cost = cost1 + (self._continuation_cost(first, np.arange(n), targets[1:], penalty) if horizon > 1 else 0.0)

@@ -113,9 +113,9 @@ class SlamSafePlanner(RegularPlanner):
         cost, as the paper's detour does.
     :param loop_memory: back at a pose it decided at before, add a cost to the move it made there
         (:meth:`RegularPlanner._repeat_penalty`); False: no memory.
-    :param failure_model: where the model has a failure model (``model.failure``), add to each first step's
-        cost its predicted loss probability (:meth:`loss_probability`) over the failure model's ``step_risk``,
-        in steps; False: it takes no part.
+    :param failure_model: where the model has a failure model (``model.failure``), add to each step's cost,
+        the look-ahead's later steps included, its predicted loss probability (:meth:`loss_probability`,
+        :meth:`next_loss`) over the failure model's ``step_risk``, in steps; False: it takes no part.
     """
 
     def __init__(
@@ -266,14 +266,9 @@ class SlamSafePlanner(RegularPlanner):
         """
         if not self.use_q:
             return self._smooth_pairs.copy()
-        vector = observation_vector(observation)
-        predicted = np.repeat(vector.reshape(1, -1), len(self.actions), axis=0)
-        predicted[:, _MOTION] = self._motion
-        if overlap is not None:
-            predicted[:, _DELTA_FOV] = np.minimum(overlap, FOV_CAP) / FOV_CAP
+        predicted = self._predicted_states(observation, overlap)
         if self._cells:
-            after = np.zeros((len(self.actions),) * 2) if overlap_after is None else overlap_after
-            rows = np.asarray(self.model.q_values(with_overlap(predicted, after)), dtype=float)
+            rows = np.asarray(self.model.q_values(self._after_inputs(predicted, overlap_after)), dtype=float)
             return (rows >= self.threshold) & self._smooth_pairs
         vectorised = getattr(self.discretizer, "states", None)
         if vectorised is not None:
@@ -283,6 +278,32 @@ class SlamSafePlanner(RegularPlanner):
         unique, inverse = np.unique(states, return_inverse=True)
         rows = np.asarray(self.model.q_values(unique), dtype=float).reshape(len(unique), -1)
         return (rows[inverse.reshape(-1)][:, self._columns] >= self.threshold) & self._smooth_pairs
+
+    def next_loss(
+        self, observation: np.ndarray, overlap: np.ndarray | None, overlap_after: np.ndarray | None
+    ) -> np.ndarray:
+        """The failure model's probability that each second step loses the tracker, ``(n_actions, n_actions)``,
+        row ``a`` after ``a``, in the states :meth:`next_safe` predicts (its inputs as there).
+
+        :raises RuntimeError: on a planner whose model has no failure model.
+        """
+        if self.failure is None:
+            raise RuntimeError(f"the {self.name} planner's model has no failure model")
+        inputs = self._after_inputs(self._predicted_states(observation, overlap), overlap_after)
+        return np.asarray(self.model.failure_probabilities(inputs), dtype=float)
+
+    def _predicted_states(self, observation: np.ndarray, overlap: np.ndarray | None) -> np.ndarray:
+        """The observation each action leads to, as :meth:`next_safe` predicts it: ``(n_actions, n_fields)``."""
+        predicted = np.repeat(observation_vector(observation).reshape(1, -1), len(self.actions), axis=0)
+        predicted[:, _MOTION] = self._motion
+        if overlap is not None:
+            predicted[:, _DELTA_FOV] = np.minimum(overlap, FOV_CAP) / FOV_CAP
+        return predicted
+
+    def _after_inputs(self, predicted: np.ndarray, overlap_after: np.ndarray | None) -> np.ndarray:
+        """A cell model's inputs for every pair of steps: the predicted states with the second steps' ΔFOV."""
+        after = np.zeros((len(self.actions),) * 2) if overlap_after is None else overlap_after
+        return with_overlap(predicted, after)
 
     def smooth(self, observation: np.ndarray) -> np.ndarray:
         """Which actions turn within ``max_turn_change`` of the last step's turn (all, before the first step,
@@ -370,8 +391,9 @@ class SlamSafePlanner(RegularPlanner):
         """The safe action of least path cost, and why it was chosen.
 
         With a failure model, an action's cost adds its predicted loss probability over the failure model's
-        ``step_risk``, in steps: a metre more of path is a step more, which costs the loss probability of the
-        safest action, so the cheapest plan is the one expected to lose the tracker least."""
+        ``step_risk``, in steps, and so does each later step of the look-ahead (:meth:`next_loss`): a metre
+        more of path is a step more, which costs the loss probability of the safest action, so the cheapest
+        plan is the one expected to lose the tracker least."""
         if self.look_ahead:
             # Plan as if every later step must be safe too, from the state its motion leads to: a
             # path-following action whose plan needs a motion the robot will refuse (a sharp turn
@@ -381,16 +403,23 @@ class SlamSafePlanner(RegularPlanner):
                 # Only the safe first steps are chosen from: only their second steps need predicting.
                 first = np.flatnonzero(is_safe)
                 after = self.covisibility.predict_after(pose, keypoints, self.actions, self.step_length, first)
-            gated = self.follower.costs(pose, self.next_safe(observation, overlap, after), self.detour_horizon)
+            allowed = self.next_safe(observation, overlap, after)
+            gated = self.follower.costs(pose, allowed, self.detour_horizon)
+            if loss is not None:  # the later steps' expected losses too, at the same price
+                later = self.step_length * self.next_loss(observation, overlap, after) / self.failure.step_risk
+                priced = self.follower.costs(pose, allowed, self.detour_horizon, later)
         else:
             gated = self.follower.costs(pose)  # the regular planner's ranking: the paper's best-aligned detour
+        if loss is None or not self.look_ahead:
+            priced = gated
         if self.loop_memory:
-            gated = gated + self._repeat_penalty(pose)
+            repeat = self._repeat_penalty(pose)
+            gated, priced = gated + repeat, priced + repeat
         safe = np.flatnonzero(is_safe)
-        # Among the safe first steps, those Q rates safer cost less. Later steps are only gated: on
+        # Among the safe first steps, those Q rates safer cost less. Later steps are only gated by Q: on
         # seeds 100-119 pricing their predicted Q too lengthened the routes and lost more runs.
         ranks_by_q = q is not None and self.risk_weight > 0
-        ranked_costs = gated + self.risk_weight * self.risk(q) if ranks_by_q else gated
+        ranked_costs = priced + self.risk_weight * self.risk(q) if ranks_by_q else priced
         if loss is not None:  # an action costs its expected losses, a step of path the safest step's
             ranked_costs = ranked_costs + self.step_length * loss / self.failure.step_risk
         action, gated_action = (int(safe[np.argmin(c[safe])]) for c in (ranked_costs, gated))
