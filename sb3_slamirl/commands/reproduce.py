@@ -23,7 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "--profile",
         choices=tuple(PROFILES),
         default="full",
-        help="quick: about 3 min, 240 transitions; full: about 80 min on 2 idle cores, 4,000 transitions; "
+        help="quick: about 3 min, 240 transitions; full: about 80–100 min on 2 idle cores, 4,000 transitions; "
         "paper: the paper's 13,500 transitions and 200-step episodes, many hours",
     )
     parser.add_argument("--quick", action="store_true", help="same as --profile quick")

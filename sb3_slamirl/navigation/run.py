@@ -144,7 +144,7 @@ PLANNER_SAFETY: dict[str, Safety] = {
 }
 """Each SLAM-safe planner's default :class:`Safety`: the paper's planner has the Q gate alone; ``rules`` has no Q;
 ``learnt`` has no hand rule: its model (:mod:`sb3_slamirl.learnt_model`) decides alone, its Q gating the first
-step and the safe look-ahead, its failure model pricing each first step's loss probability."""
+step and the safe look-ahead, its failure model pricing every step's loss probability."""
 
 
 @dataclass
