@@ -93,7 +93,6 @@ class FailureModel:
         the mean over the states of the least predicted loss probability, at least ``1 / N``: N transitions do
         not resolve a rate below one in N, and a lower price of a step would let any risk outweigh any detour.
         Returns self."""
-        every_action = np.asarray(every_action, dtype=np.float64)
         safest = self.probabilities(every_action).min(axis=-1)
         risk = max(float(np.mean(safest)), 1.0 / safest.size)
         if not 0.0 < risk < 1.0:

@@ -163,7 +163,7 @@ PAPER = Profile(  # the paper's scale; on 2 cores many hours, dominated by μ ep
     nav_runs=20,
     heldout_maps=HELDOUT_MAPS,
 )
-FULL = Profile(  # every stage at the paper's episode counts, the ladder on 7 maps: 80 min on 2 idle cores
+FULL = Profile(  # every stage at the paper's episode counts, the ladder on 7 maps: 80–100 min on 2 idle cores
     n_transitions=4_000,
     width=320,
     height=240,

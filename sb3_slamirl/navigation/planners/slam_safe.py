@@ -394,6 +394,7 @@ class SlamSafePlanner(RegularPlanner):
         ``step_risk``, in steps, and so does each later step of the look-ahead (:meth:`next_loss`): a metre
         more of path is a step more, which costs the loss probability of the safest action, so the cheapest
         plan is the one expected to lose the tracker least."""
+        later = None  # the look-ahead's later steps' expected losses, at the first step's price
         if self.look_ahead:
             # Plan as if every later step must be safe too, from the state its motion leads to: a
             # path-following action whose plan needs a motion the robot will refuse (a sharp turn
@@ -404,17 +405,13 @@ class SlamSafePlanner(RegularPlanner):
                 first = np.flatnonzero(is_safe)
                 after = self.covisibility.predict_after(pose, keypoints, self.actions, self.step_length, first)
             allowed = self.next_safe(observation, overlap, after)
-            gated = self.follower.costs(pose, allowed, self.detour_horizon)
-            if loss is not None:  # the later steps' expected losses too, at the same price
+            if loss is not None:
                 later = self.step_length * self.next_loss(observation, overlap, after) / self.failure.step_risk
-                priced = self.follower.costs(pose, allowed, self.detour_horizon, later)
+            priced = self.follower.costs(pose, allowed, self.detour_horizon, later)
         else:
-            gated = self.follower.costs(pose)  # the regular planner's ranking: the paper's best-aligned detour
-        if loss is None or not self.look_ahead:
-            priced = gated
-        if self.loop_memory:
-            repeat = self._repeat_penalty(pose)
-            gated, priced = gated + repeat, priced + repeat
+            priced = self.follower.costs(pose)  # the regular planner's ranking: the paper's best-aligned detour
+        repeat = self._repeat_penalty(pose) if self.loop_memory else 0.0
+        priced = priced + repeat
         safe = np.flatnonzero(is_safe)
         # Among the safe first steps, those Q rates safer cost less. Later steps are only gated by Q: on
         # seeds 100-119 pricing their predicted Q too lengthened the routes and lost more runs.
@@ -422,19 +419,21 @@ class SlamSafePlanner(RegularPlanner):
         ranked_costs = priced + self.risk_weight * self.risk(q) if ranks_by_q else priced
         if loss is not None:  # an action costs its expected losses, a step of path the safest step's
             ranked_costs = ranked_costs + self.step_length * loss / self.failure.step_risk
-        action, gated_action = (int(safe[np.argmin(c[safe])]) for c in (ranked_costs, gated))
+        action = int(safe[np.argmin(ranked_costs[safe])])
         d, turn = self.actions.directions[action], self.actions.turns_deg[action]
         motion = f"{'forward' if d > 0 else 'backward'} {turn:+.1f} deg"
-        preferred_safe = bool(is_safe[preferred])
         if action == preferred:
             return action, "follow path"
-        if preferred_safe and gated_action == preferred and loss is not None:
-            odds = f"P(loss)={loss[action]:.3f} against the path's {loss[preferred]:.3f}"
-            return action, f"{motion} is less likely to lose the tracker: {odds}"
-        if preferred_safe and gated_action == preferred:
+        if is_safe[preferred]:
+            # Why it left a safe path: the gate's plan alone, without the prices, tells. Only asked here, as
+            # it takes another look-ahead.
+            gated = priced if later is None else self.follower.costs(pose, allowed, self.detour_horizon) + repeat
+            if int(safe[np.argmin(gated[safe])]) != preferred:
+                return action, f"the path ahead needs unsafe motions; safe plan {motion}"
+            if loss is not None:
+                odds = f"P(loss)={loss[action]:.3f} against the path's {loss[preferred]:.3f} on the first step"
+                return action, f"a plan through {motion} is less likely to lose the tracker: {odds}"
             return action, f"Q rates {motion} safer: Q={q[action]:.3f} against the path's {q[preferred]:.3f}"
-        if preferred_safe:
-            return action, f"the path ahead needs unsafe motions; safe plan {motion}"
         if q is not None and q[preferred] < self.threshold:
             return action, f"unsafe: Q={q[preferred]:.3f} < {self.threshold:.3f}; safe detour {motion}"
         if not smooth[preferred]:
