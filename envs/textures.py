@@ -34,12 +34,16 @@ class TextureInfo:
     :param seed: the generator's seed.
     :param size_m: physical ``(width, height)`` in metres the image covers before it repeats.
     :param low_texture: True for textures with (almost) no trackable corners.
+    :param line_spacing_m: a floor texture that draws straight lines along x and y at the multiples of
+        this many metres from the world's origin (a checkerboard's squares), where a robot that knows the
+        floor plan can see where it stands; None: no such lines.
     """
 
     generator: Callable[[int], np.ndarray]
     seed: int
     size_m: tuple[float, float]
     low_texture: bool
+    line_spacing_m: float | None = None
 
 
 def _rng_color(rng: np.random.Generator, low: int = 0, high: int = 256) -> tuple[int, int, int]:
@@ -99,10 +103,14 @@ def _bricks(seed: int) -> np.ndarray:
     return np.clip(img + stains, 0, 255).astype(np.uint8)
 
 
+CHECKER_SQUARES = 16
+"""Squares along each side of a checker texture: 0.5 m squares on :data:`FLOOR_TEXTURE_SIZE_M`."""
+
+
 def _checker(seed: int) -> np.ndarray:
     """Floor checkerboard (0.5 m squares) with per-square tint and speckle, so squares differ."""
     rng = np.random.default_rng(seed)
-    n, px = 16, 64
+    n, px = CHECKER_SQUARES, 64
     img = np.empty((n * px, n * px, 3), np.uint8)
     dark, light = np.array(_rng_color(rng, 30, 80), float), np.array(_rng_color(rng, 170, 230), float)
     for i in range(n):
@@ -130,7 +138,12 @@ def _plain(color: tuple[int, int, int]) -> Callable[[int], np.ndarray]:
 TEXTURES: dict[str, TextureInfo] = {
     **{f"poster{i}": TextureInfo(_poster, 100 + i, WALL_TEXTURE_SIZE_M, False) for i in range(12)},
     **{f"brick{i}": TextureInfo(_bricks, 200 + i, WALL_TEXTURE_SIZE_M, False) for i in range(4)},
-    **{f"checker{i}": TextureInfo(_checker, 300 + i, FLOOR_TEXTURE_SIZE_M, False) for i in range(3)},
+    **{
+        f"checker{i}": TextureInfo(
+            _checker, 300 + i, FLOOR_TEXTURE_SIZE_M, False, FLOOR_TEXTURE_SIZE_M[0] / CHECKER_SQUARES
+        )
+        for i in range(3)
+    },
     "plain_white": TextureInfo(_plain((225, 225, 220)), 400, WALL_TEXTURE_SIZE_M, True),
     "plain_grey": TextureInfo(_plain((150, 150, 150)), 401, WALL_TEXTURE_SIZE_M, True),
     "plain_beige": TextureInfo(_plain((205, 190, 160)), 402, WALL_TEXTURE_SIZE_M, True),

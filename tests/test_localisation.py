@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sb3_slamirl.envs.world import CameraWorld
-from sb3_slamirl.navigation.localisation import FloorBoundaryModel, FloorPlanLocaliser
+from sb3_slamirl.navigation.localisation import FloorBoundaryModel, FloorPlanLocaliser, placement_covariance
 
 WIDTH, HEIGHT = 160, 120
 
@@ -58,15 +58,41 @@ def test_the_localiser_holds_a_biased_odometry_to_the_walls(map4_world) -> None:
     assert math.dist(belief[:2], truth[:2]) < 0.08
 
 
-def test_a_textured_floor_is_not_measured_and_odometry_stands() -> None:
+def test_a_checkered_floor_is_measured_by_its_lines_not_by_a_wall_foot() -> None:
     with CameraWorld("map1", WIDTH, HEIGHT) as world:  # a checkered floor: its lines look like a wall's foot
-        localiser = FloorPlanLocaliser(_model(world))
+        model = _model(world)
         start = np.array(world.map_spec.starts["S"], dtype=float)
-        localiser.reset(start)
-        odometry = start + np.array([0.9, 0.1, 0.05])
-        belief = localiser.update(odometry, world.render(*start))
-    assert localiser.last_step.measured_columns == 0
-    np.testing.assert_allclose(belief, odometry)
+        truth = start + np.array([-0.10, 0.10, math.radians(-3.0)])  # put down off the start it is told
+        points = model.line_points(truth)
+        _, u, v = (values[0] for values in model._project(truth[None], points))
+        edges = model.line_edges(world.render(*truth))
+        localiser = FloorPlanLocaliser(model, actuation_noise=0.05)
+        localiser.reset(start, placement_covariance((0.05, 2.0)))
+        odometry = start.copy()
+        for _ in range(3):
+            truth = truth + np.array([0.9 * math.cos(truth[2]), 0.9 * math.sin(truth[2]), 0.0])
+            # Each step really drives 8 % short and veers (within the noise model's few tenths of a degree).
+            odometry = odometry + np.array([0.98 * math.cos(odometry[2]), 0.98 * math.sin(odometry[2]), 0.005])
+            belief = localiser.update(odometry, world.render(*truth))
+            assert localiser.last_step.measured_columns == 0
+            assert localiser.last_step.measured_points >= 8
+    # The points lie on the lines the renderer draws: their edges stand well above the image's mean.
+    assert len(points) >= 30
+    assert np.median(edges[np.round(v).astype(int), np.round(u).astype(int)]) > 2.0
+    assert math.dist(odometry[:2], truth[:2]) > 0.2
+    assert math.dist(belief[:2], truth[:2]) < 0.06
+    assert abs(belief[2] - truth[2]) < math.radians(2.0)
+
+
+def test_a_plain_floor_has_no_lines_to_measure(map4_world) -> None:
+    model = _model(map4_world)
+    assert len(model.line_points(np.array([11.0, 3.0, 0.4]))) == 0  # map4's east corridor: a plain floor
+    # Its checkered start corridor has them, seen only in front of the walls and not too deep to tell apart.
+    start = np.array(map4_world.map_spec.starts["S"], dtype=float)
+    points = model.line_points(start)
+    depth, _, _ = model._project(start[None], points)
+    assert len(points) >= 8
+    assert depth.max() <= max(model._line_depths.values()) + 1e-9
 
 
 def test_bad_inputs_are_clear_errors(map4_world) -> None:

@@ -15,8 +15,13 @@ mean and covariance. Where the fit is flat (a long corridor seen end-on) the pri
 
 A textured floor's lines are lines on the floor as well, and one image cannot tell them from a
 wall's foot. So only columns whose floor, from the robot to the wall, is low-texture on the floor
-plan (:attr:`~sb3_slamirl.envs.textures.TextureInfo.low_texture`) are measured; without enough of
-them the step runs on odometry alone.
+plan (:attr:`~sb3_slamirl.envs.textures.TextureInfo.low_texture`) measure the wall's foot. A floor
+whose texture draws known lines (a checkerboard's squares,
+:attr:`~sb3_slamirl.envs.textures.TextureInfo.line_spacing_m`) is measured by those lines instead:
+points on them, seen from the prediction, are projected from each candidate pose and scored by the
+image's edge strength there. A line repeats every square, so only neighbours closer in the image
+than :data:`MIN_LINE_GAP_PX` are left out, and the grid of poses spans ±2.5 σ of a prediction that
+each step keeps to a few centimetres. Without enough of either the step runs on odometry alone.
 
 It uses what a robot has: its camera image, its odometry and its noise model, the floor plan and
 its start pose; no ground truth.
@@ -37,7 +42,10 @@ TEMPERATURE = 3.0
 """Score units per unit of log-likelihood. The score sums, over the measured columns, the image's
 vertical edge strength at the predicted wall foot, in units of the image's mean edge strength."""
 MIN_COLUMNS = 8
-"""Fewest measured columns (of :attr:`FloorBoundaryModel.columns`) that update the belief."""
+"""Fewest measurements (columns of :attr:`FloorBoundaryModel.columns` and floor-line points) that update the belief."""
+MIN_LINE_GAP_PX = 6.0
+"""A floor line is measured only where the next line behind it lies this many rows further up the image:
+closer, the edge blur (σ 2 px each side) merges the two, and a candidate pose cannot tell them apart."""
 _RAY_SAMPLES = 12  # points along each column's ray where the floor plan's floor texture is checked
 _GRID_SIGMAS = 2.5  # the pose grid spans this many standard deviations of the prediction per axis
 _COVARIANCE_FLOOR = 0.02  # share of the prediction's covariance kept: the grid cannot resolve finer
@@ -50,6 +58,11 @@ def _wrap(angle: np.ndarray | float) -> np.ndarray | float:
 def _low_texture(name: str | None) -> bool:
     """Whether a floor texture has no lines a wall's foot could be taken for (an untextured floor has none)."""
     return True if name is None else TEXTURES[name].low_texture
+
+
+def _line_spacing(name: str | None) -> float | None:
+    """The spacing of the lines a floor texture draws at known places, metres (None: none)."""
+    return None if name is None else TEXTURES[name].line_spacing_m
 
 
 def wall_faces(map_spec: MapSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -105,8 +118,15 @@ class FloorBoundaryModel:
         self.columns = np.round(np.linspace(4, self.width - 5, n_columns)).astype(int)
         # Bearing of each column's ray, positive to the right of the optical axis (image u grows rightwards).
         self.bearings = np.arctan((self.columns - K[0, 2]) / K[0, 0])
-        self._floor_plain = _low_texture(map_spec.floor_texture)
-        self._patches = [(patch.bounds, _low_texture(patch.texture)) for patch in map_spec.floor_patches]
+        floors = [(map_spec.bounds, map_spec.floor_texture)] + [(p.bounds, p.texture) for p in map_spec.floor_patches]
+        self._floors = [(bounds, _low_texture(texture), _line_spacing(texture)) for bounds, texture in floors]
+        self._spacings = sorted({spacing for *_, spacing in self._floors if spacing is not None})
+        # The deepest a line may lie, along the optical axis, with the next line MIN_LINE_GAP_PX rows behind:
+        # f h g / (z (z + g)) >= gap.
+        focal_height = K[1, 1] * self.camera_height
+        self._line_depths = {
+            g: (-g + math.sqrt(g * g + 4.0 * focal_height * g / MIN_LINE_GAP_PX)) / 2.0 for g in self._spacings
+        }
 
     def ranges(self, poses: np.ndarray) -> np.ndarray:
         """Distance along each column's ray to the nearest wall face, ``inf`` where none is hit.
@@ -115,11 +135,15 @@ class FloorBoundaryModel:
         :return: ``(n, n_columns)`` metres.
         """
         poses = np.asarray(poses, dtype=float)
-        angle = poses[:, 2:3] - self.bearings[None]
+        return self._cast(poses[:, :2], poses[:, 2:3] - self.bearings[None])
+
+    def _cast(self, origins: np.ndarray, angle: np.ndarray) -> np.ndarray:
+        """Distance from each of ``origins`` ``(n, 2)`` along the rays at ``angle`` ``(n, m)`` radians to the
+        nearest wall face, ``inf`` where none is hit: ``(n, m)``."""
         dx, dy = np.cos(angle)[..., None], np.sin(angle)[..., None]
         ex, ey = (self._ends - self._starts).T
-        wx = self._starts[:, 0] - poses[:, 0, None, None]
-        wy = self._starts[:, 1] - poses[:, 1, None, None]
+        wx = self._starts[:, 0] - origins[:, 0, None, None]
+        wy = self._starts[:, 1] - origins[:, 1, None, None]
         cross = dx * ey - dy * ex
         parallel = np.abs(cross) < 1e-12
         cross = np.where(parallel, 1.0, cross)
@@ -151,10 +175,72 @@ class FloorBoundaryModel:
         fractions = np.linspace(0.05, 1.0, _RAY_SAMPLES)[:, None]
         x = pose[0] + fractions * np.where(hit, reach, 0.0) * np.cos(angle)
         y = pose[1] + fractions * np.where(hit, reach, 0.0) * np.sin(angle)
-        plain = np.full(x.shape, self._floor_plain)
-        for (x0, x1, y0, y1), patch_plain in self._patches:  # later patches lie on top, as rendered
-            plain = np.where((x >= x0) & (x <= x1) & (y >= y0) & (y <= y1), patch_plain, plain)
+        plain, _ = self._floor_at(x, y)
         return hit & plain.all(0)
+
+    def _floor_at(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Whether the floor plan's floor at the points ``(x, y)`` is low-texture, and its lines' spacing
+        (NaN: none), as rendered: later patches lie on top."""
+        (_, plain, spacing), *patches = self._floors
+        plain = np.full(np.shape(x), plain)
+        lines = np.full(np.shape(x), np.nan if spacing is None else spacing)
+        for (x0, x1, y0, y1), patch_plain, patch_lines in patches:
+            inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+            plain = np.where(inside, patch_plain, plain)
+            lines = np.where(inside, np.nan if patch_lines is None else patch_lines, lines)
+        return plain, lines
+
+    def line_points(self, pose: np.ndarray, n_points: int | None = None) -> np.ndarray:
+        """Points on the floor's known lines (:attr:`~sb3_slamirl.envs.textures.TextureInfo.line_spacing_m`)
+        that the camera sees from ``pose``, in front of every wall and no deeper than :data:`MIN_LINE_GAP_PX`
+        allows: ``(k, 2)`` metres, at most ``n_points`` (default: as many as the columns), evenly chosen.
+
+        :param pose: ``(x, y, yaw_rad)``.
+        """
+        pose = np.asarray(pose, dtype=float)
+        n_points = len(self.columns) if n_points is None else int(n_points)
+        found = []
+        for spacing in self._spacings:
+            reach = self._line_depths[spacing] / math.cos(abs(self.bearings).max())
+            ticks = np.arange(-reach, reach + 1e-9, spacing / 5.0)  # five points a square's side
+            lines = [
+                np.arange(math.ceil((c - reach) / spacing), math.floor((c + reach) / spacing) + 1) * spacing
+                for c in pose[:2]
+            ]
+            along_x = np.stack(np.meshgrid(pose[0] + ticks, lines[1]), -1).reshape(-1, 2)  # lines y = k g
+            along_y = np.stack(np.meshgrid(lines[0], pose[1] + ticks), -1).reshape(-1, 2)  # lines x = k g
+            points = np.concatenate([along_x, along_y])
+            _, drawn = self._floor_at(points[:, 0], points[:, 1])
+            points = points[drawn == spacing]
+            depth, u, v = (values[0] for values in self._project(pose[None], points))
+            seen = (
+                (depth > 0.0)
+                & (depth <= self._line_depths[spacing])
+                & (u >= 2)
+                & (u <= self.width - 3)
+                & (v <= self.height - 3)
+            )
+            points = points[seen]
+            offset = points - pose[:2]
+            distance = np.hypot(offset[:, 0], offset[:, 1])
+            wall = self._cast(pose[None, :2], np.arctan2(offset[:, 1], offset[:, 0])[None])[0]
+            found.append(points[distance < wall - 0.05])  # a line just at a wall's foot is the wall's
+        points = np.concatenate(found) if found else np.zeros((0, 2))
+        if len(points) > n_points:
+            points = points[np.round(np.linspace(0, len(points) - 1, n_points)).astype(int)]
+        return points
+
+    def _project(self, poses: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Depth along the optical axis and pixel ``(u, v)`` of floor ``points`` ``(k, 2)`` seen from each of
+        ``poses`` ``(n, 3)``: each ``(n, k)``."""
+        c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
+        dx, dy = points[None, :, 0] - poses[:, 0:1], points[None, :, 1] - poses[:, 1:2]
+        depth, left = c * dx + s * dy, -s * dx + c * dy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            safe = np.where(depth > 1e-6, depth, np.nan)
+            u = self.camera_matrix[0, 2] - self.camera_matrix[0, 0] * left / safe
+            v = self.camera_matrix[1, 2] + self.camera_matrix[1, 1] * self.camera_height / safe
+        return depth, u, v
 
     def check_image(self, image: np.ndarray) -> np.ndarray:
         """``image`` as an array, if it is the uint8 ``(height, width, 3)`` RGB image this model measures.
@@ -178,6 +264,39 @@ class FloorBoundaryModel:
         strength = np.abs(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
         strength = cv2.GaussianBlur(strength, (0, 0), sigmaX=0.1, sigmaY=self.edge_sigma)
         return strength / (float(strength.mean()) + 1e-6)
+
+    def line_edges(self, image: np.ndarray) -> np.ndarray:
+        """The image's intensity edges in every direction, blurred by ``edge_sigma``, in units of their mean.
+
+        :param image: uint8 ``(height, width, 3)`` RGB.
+        """
+        image = self.check_image(image)
+        grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
+        strength = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+        strength = cv2.GaussianBlur(strength, (0, 0), self.edge_sigma)
+        return strength / (float(strength.mean()) + 1e-6)
+
+    def line_score(self, edges: np.ndarray, poses: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """Sum over the floor-line ``points`` of the edge strength where each pose sees them; a point a pose
+        sees outside the image scores nothing.
+
+        :param edges: :meth:`line_edges` of the image.
+        :param poses: ``(n, 3)`` candidate poses.
+        :param points: ``(k, 2)`` floor points on known lines (:meth:`line_points`).
+        :return: ``(n,)`` scores.
+        """
+        _, u, v = self._project(np.asarray(poses, dtype=float), np.asarray(points, dtype=float))
+        inside = np.isfinite(u) & (u >= 0) & (u <= self.width - 2) & (v >= 0) & (v <= self.height - 2)
+        u, v = np.where(inside, u, 0.0), np.where(inside, v, 0.0)
+        u0, v0 = u.astype(int), v.astype(int)
+        fu, fv = u - u0, v - v0
+        value = (
+            edges[v0, u0] * (1 - fu) * (1 - fv)
+            + edges[v0, u0 + 1] * fu * (1 - fv)
+            + edges[v0 + 1, u0] * (1 - fu) * fv
+            + edges[v0 + 1, u0 + 1] * fu * fv
+        )
+        return np.where(inside, value, 0.0).sum(1)
 
     def score(self, edges: np.ndarray, poses: np.ndarray, columns: np.ndarray) -> np.ndarray:
         """Sum over ``columns`` of the edge strength at each pose's predicted wall foot.
@@ -203,12 +322,14 @@ class FloorBoundaryModel:
 class LocaliserStep:
     """What one :meth:`FloorPlanLocaliser.update` did.
 
-    :param measured_columns: image columns that measured the wall's foot (0: odometry only).
+    :param measured_columns: image columns that measured the wall's foot.
     :param correction_m: how far the measurement moved the odometry prediction, metres.
+    :param measured_points: points on the floor's known lines that measured it (with no columns: odometry only).
     """
 
     measured_columns: int
     correction_m: float
+    measured_points: int = 0
 
 
 START_COVARIANCE = np.diag([1e-4, 1e-4, math.radians(0.2) ** 2])
@@ -304,14 +425,20 @@ class FloorPlanLocaliser:
         image = self.model.check_image(image)  # before the belief moves: a bad image changes nothing
         predicted, covariance = self._predict(odometry_pose)
         columns = self.model.plain_floor_columns(predicted)
-        if columns.sum() < MIN_COLUMNS:
+        points = self.model.line_points(predicted)
+        n_columns, n_points = int(columns.sum()), len(points)
+        if n_columns + n_points < MIN_COLUMNS:
             self.pose, self.covariance = predicted, covariance
-            self.last_step = LocaliserStep(int(columns.sum()), 0.0)
+            self.last_step = LocaliserStep(n_columns, 0.0, n_points)
             return self.pose.copy()
-        edges = self.model.edges(image)
         offsets = self._unit_grid @ np.linalg.cholesky(covariance).T
-        log_weight = -0.5 * (self._unit_grid**2).sum(1)
-        log_weight += self.model.score(edges, predicted + offsets, columns) / self.temperature
+        poses = predicted + offsets
+        score = np.zeros(len(poses))
+        if n_columns:
+            score += self.model.score(self.model.edges(image), poses, columns)
+        if n_points:
+            score += self.model.line_score(self.model.line_edges(image), poses, points)
+        log_weight = -0.5 * (self._unit_grid**2).sum(1) + score / self.temperature
         weight = np.exp(log_weight - log_weight.max())
         weight /= weight.sum()
         mean = weight @ offsets
@@ -319,7 +446,7 @@ class FloorPlanLocaliser:
         self.covariance = (weight[:, None] * spread).T @ spread + _COVARIANCE_FLOOR * covariance
         self.pose = predicted + mean
         self.pose[2] = float(_wrap(self.pose[2]))
-        self.last_step = LocaliserStep(int(columns.sum()), float(np.hypot(mean[0], mean[1])))
+        self.last_step = LocaliserStep(n_columns, float(np.hypot(mean[0], mean[1])), n_points)
         return self.pose.copy()
 
     def _predict(self, odometry_pose: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
