@@ -518,23 +518,43 @@ def _exhaustive_costs(follower: WaypointFollower, pose: np.ndarray, allowed: np.
         blocked |= follower._bumped(start, ends)
         return ends, cost + 100.0 * blocked + 5.0 * grazing
 
+    def to_go(ends: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # A step that ends within the goal radius, clear of walls, ends the run: its distance alone, and no
+        # step after it. Any other step costs one step (1 m) more.
+        distance = np.hypot(ends[..., 0] - follower.path.goal[0], ends[..., 1] - follower.path.goal[1])
+        reached = (distance < follower.goal_radius) & (cost < 100.0)
+        return np.where(reached, distance, cost + follower.step_length), reached
+
     def least(starts: np.ndarray, targets: list) -> np.ndarray:
         ends, cost = step(starts, targets[0])
+        cost, reached = to_go(ends, cost)
+        if len(targets) > 1:
+            cost = cost + np.where(reached, 0.0, least(ends, targets[1:]))
         if allowed.ndim == 1:
-            ends, cost = ends[..., allowed, :], cost[..., allowed]
+            cost = cost[..., allowed]
         else:  # row a masks the step after action a: the last two axes are (previous action, this one)
             cost = np.where(allowed, cost, np.inf)
-        if len(targets) > 1:
-            cost = cost + least(ends, targets[1:])
         return cost.min(axis=-1)
 
     targets = [follower.target(pose, float(k)) for k in range(1, horizon + 1)]
     first, cost1 = step(pose, targets[0])
-    cost = cost1 + (least(first, targets[1:]) if horizon > 1 else 0.0)
-    goal = follower.path.goal
-    reached = (np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < follower.goal_radius) & (cost1 < 100.0)
-    cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
-    return cost
+    cost, reached = to_go(first, cost1)
+    return cost + (np.where(reached, 0.0, least(first, targets[1:])) if horizon > 1 else 0.0)
+
+
+def test_beside_the_goal_the_look_ahead_sets_up_an_approach_instead_of_shuttling_past() -> None:
+    spec = _plain_corner()
+    goal = (3.0, 4.0)
+    # 0.6 m beside the goal, heading past it: no single 1 m arc ends within 0.25 m of it, and driving to
+    # and fro past it keeps every step about as close as an approach's first steps.
+    pose = np.array([2.96, 3.39, np.radians(52.0)])
+    follower = WaypointFollower(plan_path(spec, (3.0, 1.0), goal), ACTIONS, 1.0, spec, goal_radius=0.25)
+    follower.progress = follower.path.length
+    distances = []
+    for _ in range(3):
+        pose = predict_poses(pose, ACTIONS, 1.0)[int(np.argmin(follower.costs(pose, horizon=3)))]
+        distances.append(float(np.hypot(pose[0] - goal[0], pose[1] - goal[1])))
+    assert min(distances) < 0.25, distances
 
 
 @pytest.mark.parametrize("map_name", ["map1", "map3", "map4"])

@@ -145,25 +145,48 @@ class WaypointFollower:
         ends = self._ends(start, actions)
         return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends, actions)
 
+    def _goal_distance(self, ends: np.ndarray) -> np.ndarray:
+        goal = self.path.goal
+        return np.hypot(ends[..., 0] - goal[0], ends[..., 1] - goal[1])
+
+    def _to_go(self, ends: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A step's cost with the goal counted: a step that ends within ``goal_radius``, clear of the walls,
+        ends the run and costs its distance to the goal alone; any other costs one step of path more, the
+        step still to go. Where no plan reaches the goal every plan pays the same steps, and the ranking is
+        the path's; where one does, it costs less by the steps it saves, so a robot beside the goal sets up
+        an approach instead of shuttling past it.
+
+        :param ends: poses after the steps.
+        :param cost: their :meth:`_step_cost`.
+        :return: the costs, and which steps reach the goal.
+        """
+        distance = self._goal_distance(ends)
+        reached = (distance < self.goal_radius) & (cost < COLLISION_PENALTY)
+        return np.where(reached, distance, cost + self.step_length), reached
+
     def _least_step_cost(
         self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, extra: np.ndarray, keep: int = 6
     ) -> np.ndarray:
-        """``min`` over the actions of :meth:`_step_cost` plus ``extra`` ``(N, n_actions)`` from each of
-        ``starts`` (N, 3), exactly.
+        """``min`` over the actions of :meth:`_step_cost`, goal counted (:meth:`_to_go`), plus ``extra``
+        ``(N, n_actions)`` from each of ``starts`` (N, 3), exactly.
 
         Wall checks dominate a look-ahead's cost, and penalties are never negative: the ``keep``
-        actions of lowest distance, heading and ``extra`` cost are checked first, and a start whose
-        best checked total does not exceed the ``keep``-th lowest unchecked cost has its minimum
-        already. Only the other starts get every action checked.
+        actions of lowest cost without the walls' penalty are checked first, and a start whose best
+        checked total does not exceed the ``keep``-th lowest unchecked cost has its minimum already.
+        Only the other starts get every action checked.
         """
         ends = self._ends(starts)
-        cheap = self._cheap_cost(ends, point, tangent) + extra
+        cheap = self._cheap_cost(ends, point, tangent)
+        distance = self._goal_distance(ends)
+        # No wall can make a step cheaper: one within the goal radius costs at least its distance.
+        bound = np.where(distance < self.goal_radius, distance, cheap + self.step_length) + extra
         if cheap.shape[1] <= keep:
-            return (cheap + self._wall_penalty(starts, ends)).min(axis=1)
-        order = np.argpartition(cheap, keep - 1, axis=1)[:, :keep]
+            return (self._to_go(ends, cheap + self._wall_penalty(starts, ends))[0] + extra).min(axis=1)
+        order = np.argpartition(bound, keep - 1, axis=1)[:, :keep]
         rows = np.arange(len(starts))[:, None]
-        best = (cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], order)).min(axis=1)
-        unsure = np.flatnonzero(best > cheap[rows, order].max(axis=1))
+        checked = cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], order)
+        best = (self._to_go(ends[rows, order], checked)[0] + extra[rows, order]).min(axis=1)
+        unsure = np.flatnonzero(best > bound[rows, order].max(axis=1))
         if len(unsure):
             # Near walls the cheapest few may all be blocked: check three times as many, exactly the same way.
             best[unsure] = self._least_step_cost(starts[unsure], point, tangent, extra[unsure], 3 * keep)
@@ -229,11 +252,9 @@ class WaypointFollower:
             penalty = penalty + price
         targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
         first, cost1 = self._step_cost(pose, *targets[0])
-        cost = cost1 + (self._continuation_cost(first, np.arange(n), targets[1:], penalty) if horizon > 1 else 0.0)
-        goal = self.path.goal
-        reached = np.hypot(first[:, 0] - goal[0], first[:, 1] - goal[1]) < self.goal_radius
-        reached &= cost1 < COLLISION_PENALTY
-        cost[reached] = np.hypot(first[reached, 0] - goal[0], first[reached, 1] - goal[1])
+        cost, reached = self._to_go(first, cost1)
+        if horizon > 1:
+            cost = cost + np.where(reached, 0.0, self._continuation_cost(first, np.arange(n), targets[1:], penalty))
         return cost
 
     def _continuation_cost(
@@ -249,18 +270,19 @@ class WaypointFollower:
         if len(targets) == 1:
             return self._least_step_cost(poses, *targets[0], penalty[previous])
         ends, cost = self._step_cost(poses, *targets[0])
+        cost, reached = self._to_go(ends, cost)
         cost = cost + penalty[previous]
         order = np.argsort(cost, axis=1, kind="stable")
         rows = np.arange(len(poses))[:, None]
         first = order[:, :keep]
         later = self._continuation_cost(ends[rows, first].reshape(-1, 3), first.reshape(-1), targets[1:], penalty, keep)
-        best = (cost[rows, first] + later.reshape(first.shape)).min(axis=1)
+        best = (cost[rows, first] + np.where(reached[rows, first], 0.0, later.reshape(first.shape))).min(axis=1)
         rest = order[:, keep:]
         r, c = np.nonzero(cost[rows, rest] < best[:, None])
         if len(r):
             chosen = rest[r, c]
-            tail = cost[r, chosen] + self._continuation_cost(ends[r, chosen], chosen, targets[1:], penalty, keep)
-            np.minimum.at(best, r, tail)
+            later = self._continuation_cost(ends[r, chosen], chosen, targets[1:], penalty, keep)
+            np.minimum.at(best, r, cost[r, chosen] + np.where(reached[r, chosen], 0.0, later))
         return best
 
     def ranked(self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2) -> np.ndarray:
