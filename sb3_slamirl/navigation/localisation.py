@@ -19,9 +19,9 @@ plan (:attr:`~sb3_slamirl.envs.textures.TextureInfo.low_texture`) measure the wa
 whose texture draws known lines (a checkerboard's squares,
 :attr:`~sb3_slamirl.envs.textures.TextureInfo.line_spacing_m`) is measured by those lines instead:
 points on them, seen from the prediction, are projected from each candidate pose and scored by the
-image's edge strength there. A line repeats every square, so only neighbours closer in the image
-than :data:`MIN_LINE_GAP_PX` are left out, and the grid of poses spans ±2.5 σ of a prediction that
-each step keeps to a few centimetres. Without enough of either the step runs on odometry alone.
+image's edge strength there. A line repeats every square, so a line closer to its neighbour in the
+image than :data:`MIN_LINE_GAP_PX` is left out, and the grid of poses spans ±2.5 σ of a prediction
+that each step keeps to a few centimetres. Without enough of either the step runs on odometry alone.
 
 It uses what a robot has: its camera image, its odometry and its noise model, the floor plan and
 its start pose; no ground truth.
@@ -324,7 +324,8 @@ class LocaliserStep:
 
     :param measured_columns: image columns that measured the wall's foot.
     :param correction_m: how far the measurement moved the odometry prediction, metres.
-    :param measured_points: points on the floor's known lines that measured it (with no columns: odometry only).
+    :param measured_points: points on the floor's known lines that measured it (fewer than
+        :data:`MIN_COLUMNS` of both together: odometry only).
     """
 
     measured_columns: int
