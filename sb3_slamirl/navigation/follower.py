@@ -149,7 +149,9 @@ class WaypointFollower:
         goal = self.path.goal
         return np.hypot(ends[..., 0] - goal[0], ends[..., 1] - goal[1])
 
-    def _to_go(self, ends: np.ndarray, cost: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def _to_go(
+        self, ends: np.ndarray, cost: np.ndarray, distance: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """A step's cost with the goal counted: a step that ends within ``goal_radius``, clear of the walls,
         ends the run and costs its distance to the goal alone; any other costs one step of path more, the
         step still to go. Where no plan reaches the goal every plan pays the same steps, and the ranking is
@@ -158,9 +160,10 @@ class WaypointFollower:
 
         :param ends: poses after the steps.
         :param cost: their :meth:`_step_cost`.
+        :param distance: their :meth:`_goal_distance`, where already known.
         :return: the costs, and which steps reach the goal.
         """
-        distance = self._goal_distance(ends)
+        distance = self._goal_distance(ends) if distance is None else distance
         reached = (distance < self.goal_radius) & (cost < COLLISION_PENALTY)
         return np.where(reached, distance, cost + self.step_length), reached
 
@@ -181,11 +184,11 @@ class WaypointFollower:
         # No wall can make a step cheaper: one within the goal radius costs at least its distance.
         bound = np.where(distance < self.goal_radius, distance, cheap + self.step_length) + extra
         if cheap.shape[1] <= keep:
-            return (self._to_go(ends, cheap + self._wall_penalty(starts, ends))[0] + extra).min(axis=1)
+            return (self._to_go(ends, cheap + self._wall_penalty(starts, ends), distance)[0] + extra).min(axis=1)
         order = np.argpartition(bound, keep - 1, axis=1)[:, :keep]
         rows = np.arange(len(starts))[:, None]
         checked = cheap[rows, order] + self._wall_penalty(starts, ends[rows, order], order)
-        best = (self._to_go(ends[rows, order], checked)[0] + extra[rows, order]).min(axis=1)
+        best = (self._to_go(ends[rows, order], checked, distance[rows, order])[0] + extra[rows, order]).min(axis=1)
         unsure = np.flatnonzero(best > bound[rows, order].max(axis=1))
         if len(unsure):
             # Near walls the cheapest few may all be blocked: check three times as many, exactly the same way.

@@ -60,6 +60,11 @@ def _low_texture(name: str | None) -> bool:
     return True if name is None else TEXTURES[name].low_texture
 
 
+def _in_mean_units(strength: np.ndarray) -> np.ndarray:
+    """An edge image divided by its mean, so that scores compare across images."""
+    return strength / (float(strength.mean()) + 1e-6)
+
+
 def _line_spacing(name: str | None) -> float | None:
     """The spacing of the lines a floor texture draws at known places, metres (None: none)."""
     return None if name is None else TEXTURES[name].line_spacing_m
@@ -259,22 +264,23 @@ class FloorBoundaryModel:
 
         :param image: uint8 ``(height, width, 3)`` RGB.
         """
-        image = self.check_image(image)
-        grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
+        grey = self._grey(image)
         strength = np.abs(cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
-        strength = cv2.GaussianBlur(strength, (0, 0), sigmaX=0.1, sigmaY=self.edge_sigma)
-        return strength / (float(strength.mean()) + 1e-6)
+        return _in_mean_units(cv2.GaussianBlur(strength, (0, 0), sigmaX=0.1, sigmaY=self.edge_sigma))
+
+    def _grey(self, image: np.ndarray) -> np.ndarray:
+        """``image`` checked, in grey, lightly blurred: what both edge images are taken of."""
+        image = self.check_image(image)
+        return cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
 
     def line_edges(self, image: np.ndarray) -> np.ndarray:
         """The image's intensity edges in every direction, blurred by ``edge_sigma``, in units of their mean.
 
         :param image: uint8 ``(height, width, 3)`` RGB.
         """
-        image = self.check_image(image)
-        grey = cv2.GaussianBlur(cv2.cvtColor(image, cv2.COLOR_RGB2GRAY).astype(np.float32), (0, 0), 1.0)
+        grey = self._grey(image)
         strength = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
-        strength = cv2.GaussianBlur(strength, (0, 0), self.edge_sigma)
-        return strength / (float(strength.mean()) + 1e-6)
+        return _in_mean_units(cv2.GaussianBlur(strength, (0, 0), self.edge_sigma))
 
     def line_score(self, edges: np.ndarray, poses: np.ndarray, points: np.ndarray) -> np.ndarray:
         """Sum over the floor-line ``points`` of the edge strength where each pose sees them; a point a pose
