@@ -25,6 +25,62 @@ transitions) degree 3 separated failing steps best (ROC AUC 0.875, against 0.863
 COUNT_COLUMNS = (0, 4)
 """Columns of the features that are counts (tracked points, inliers kept), taken on a log scale."""
 
+NEXT_TRACKED_BINS = 20
+"""Bins of the count of inliers a step keeps, each holding an equal share of the logged steps that kept the tracker."""
+
+NEXT_TRACKED_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.9)
+"""Quantile levels of the next frame's tracked points drawn in each bin: the middles of five equal shares."""
+
+
+@dataclass
+class NextTracked:
+    """The next frame's tracked points given the count of inliers a step is predicted to keep, as logged.
+
+    A step that keeps 20 of the tracker's inliers is usually followed by a frame tracking 80 (new features
+    are found), but in one of four by fewer than 30, and from there every step is likely to lose the tracker.
+    A look-ahead that takes the tracked points to persist misses that; one that draws them from this
+    distribution prices it. Each bin of the count kept holds the quantiles :data:`NEXT_TRACKED_LEVELS` of the
+    next frame's tracked points: equally likely draws.
+
+    :param edges: increasing counts kept that cut the bins (a count equal to an edge falls above it).
+    :param quantiles: ``(len(edges) + 1, K)`` the next frame's tracked points at each level, per bin.
+    """
+
+    edges: np.ndarray
+    quantiles: np.ndarray
+
+    def __post_init__(self) -> None:
+        self.edges = np.asarray(self.edges, dtype=np.float64).reshape(-1)
+        self.quantiles = np.asarray(self.quantiles, dtype=np.float64)
+        if self.quantiles.ndim != 2 or len(self.quantiles) != len(self.edges) + 1:
+            raise ValueError(f"quantiles must be (len(edges) + 1, K) = ({len(self.edges) + 1}, K), got "
+                             f"{self.quantiles.shape}")  # fmt: skip
+        if (
+            not (np.isfinite(self.edges).all() and np.isfinite(self.quantiles).all())
+            or (np.diff(self.edges) <= 0).any()
+        ):
+            raise ValueError("next-tracked edges must be finite and increasing, its quantiles finite")
+
+    @classmethod
+    def fit(
+        cls, kept: Any, next_tracked: Any, bins: int = NEXT_TRACKED_BINS, levels: tuple = NEXT_TRACKED_LEVELS
+    ) -> NextTracked:
+        """Fit to the count kept by each logged step that kept the tracker ``(N,)`` and the next frame's tracked
+        points ``(N,)``: edges at ``bins`` equal shares of the counts kept (ties merged), quantiles per bin.
+
+        :raises ValueError: mismatched, empty or non-finite input.
+        """
+        kept, after = np.asarray(kept, dtype=np.float64).reshape(-1), np.asarray(next_tracked, dtype=np.float64)
+        if kept.shape != after.shape or not len(kept) or not (np.isfinite(kept).all() and np.isfinite(after).all()):
+            raise ValueError(f"need N finite counts kept and N tracked after, got {kept.shape} and {after.shape}")
+        edges = np.unique(np.quantile(kept, np.linspace(0.0, 1.0, bins + 1)[1:-1]))
+        bin_of = np.searchsorted(edges, kept, side="right")
+        return cls(edges, np.array([np.quantile(after[bin_of == b], levels) for b in range(len(edges) + 1)]))
+
+    def draws(self, kept: Any) -> np.ndarray:
+        """Equally likely tracked points of the next frame after steps keeping ``kept``: ``(*kept.shape, K)``."""
+        return self.quantiles[np.searchsorted(self.edges, np.asarray(kept, dtype=np.float64), side="right")]
+
 
 def _expand(features: np.ndarray, degree: int) -> np.ndarray:
     from sklearn.preprocessing import PolynomialFeatures
@@ -48,6 +104,8 @@ class FailureModel:
     :param intercept: its intercept.
     :param step_risk: the loss probability of a step that takes the safest action, averaged over the training
         states (:meth:`with_step_risk`): what one more step of a route costs; NaN until set.
+    :param next_tracked: the next frame's tracked points after a step, as logged (:class:`NextTracked`), for
+        pricing a look-ahead's later steps; None: a look-ahead takes the tracked points to persist.
     """
 
     degree: int
@@ -56,6 +114,7 @@ class FailureModel:
     coef: np.ndarray
     intercept: float
     step_risk: float = float("nan")
+    next_tracked: NextTracked | None = None
 
     @classmethod
     def fit(cls, features: Any, failed: Any, degree: int = DEGREE) -> FailureModel:
@@ -102,7 +161,7 @@ class FailureModel:
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """Its parameters as arrays, for a ``.npz`` (:meth:`from_arrays` rebuilds it)."""
-        return {
+        arrays = {
             "failure_degree": np.array(self.degree),
             "failure_mean": self.mean,
             "failure_scale": self.scale,
@@ -110,6 +169,10 @@ class FailureModel:
             "failure_intercept": np.array(self.intercept),
             "failure_step_risk": np.array(self.step_risk),
         }
+        if self.next_tracked is not None:
+            arrays["failure_next_tracked_edges"] = self.next_tracked.edges
+            arrays["failure_next_tracked_quantiles"] = self.next_tracked.quantiles
+        return arrays
 
     @classmethod
     def from_arrays(cls, arrays: Any) -> FailureModel:
@@ -125,6 +188,9 @@ class FailureModel:
                 np.asarray(arrays["failure_coef"], dtype=np.float64),
                 float(arrays["failure_intercept"]),
                 float(arrays["failure_step_risk"]),
+                NextTracked(arrays["failure_next_tracked_edges"], arrays["failure_next_tracked_quantiles"])
+                if "failure_next_tracked_edges" in arrays
+                else None,
             )
         except KeyError as err:
             raise ValueError(f"failure model parameter {err} is missing") from err

@@ -9,7 +9,9 @@ with the IRL reward ``w · φ`` of the chosen iteration and the expert's failure
 Algorithm 2's reward is the expert on that state (``learnt_expert.npz``), so that Fig. 3 compares the two on
 equal terms. Beside the Q, the same transitions fit a :class:`~sb3_slamirl.policies.FailureModel`: the
 probability that an action loses the tracker, by logistic regression over the unbinned features the cells are
-cut from, which pools every transition where a cell has only its own few dozen. The ``learnt`` planner gates by
+cut from, which pools every transition where a cell has only its own few dozen, and the tracked points logged
+after a step by the count it kept (:class:`~sb3_slamirl.policies.NextTracked`), at which the look-ahead prices
+its later steps. The ``learnt`` planner gates by
 the Q, its threshold chosen on the training transitions by Youden's J
 (:func:`~sb3_slamirl.artifacts.threshold_from_transitions`), and adds to each action's path cost its predicted
 loss probability in steps of the safest action's: a step costs the loss probability of the safest action,
@@ -36,7 +38,9 @@ from sb3_slamirl.envs.tabular import CellDiscretizer, with_overlap
 from sb3_slamirl.features import ABSORBING_FAILURE_FEATURES, expert_reward_from_features
 from sb3_slamirl.io import read_json, write_json
 from sb3_slamirl.irl import linear_reward
-from sb3_slamirl.policies import CellQ, CellReport, FailureModel
+from sb3_slamirl.policies import CellQ, CellReport, FailureModel, NextTracked
+
+_TRACKED_COUNT, _KEPT_COUNT = 0, 4  # columns of CellDiscretizer.action_features
 
 
 def inputs(data: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -87,18 +91,22 @@ def learn_cell_model(
 def learn_failure_model(data: Any, discretizer: CellDiscretizer) -> tuple[FailureModel, float]:
     """The :class:`FailureModel` of the logged transitions: whether each action taken lost the tracker, from
     the features its cell is cut from (``discretizer.action_features``), with the price of a step set from
-    every action of each logged state (:meth:`FailureModel.with_step_risk`), and its ROC AUC on them.
+    every action of each logged state (:meth:`FailureModel.with_step_risk`) and the next frame's tracked points
+    after the steps that kept the tracker (:class:`NextTracked`), and its ROC AUC on them.
 
     :param data: logged transitions with ``predicted_overlap``.
     :param discretizer: the learnt model's discretiser.
     """
     from sklearn.metrics import roc_auc_score
 
-    before, _ = inputs(data)
+    before, after = inputs(data)
     every_action = discretizer.action_features(before)
     taken = every_action[np.arange(len(before)), np.asarray(data.actions, dtype=np.int64)]
     failed = np.asarray(data.terminations, dtype=bool)
     model = FailureModel.fit(taken, failed).with_step_risk(every_action)
+    tracked_after = discretizer.action_features(after[~failed])[:, 0, _TRACKED_COUNT]
+    kept = np.round(taken[~failed, _KEPT_COUNT])  # a count: the share times the tracked points, in floats
+    model.next_tracked = NextTracked.fit(kept, tracked_after)
     return model, float(roc_auc_score(failed, model.probabilities(taken)))
 
 

@@ -16,7 +16,8 @@ from sb3_slamirl.envs.map_spec import MapSpec, Wall
 from sb3_slamirl.envs.tabular import CellDiscretizer, with_overlap
 from sb3_slamirl.learnt_model import learn_cell_model
 from sb3_slamirl.navigation.planners import SlamSafePlanner
-from sb3_slamirl.policies import CellQ, FailureModel
+from sb3_slamirl.navigation.planners.slam_safe import PRICED_REMAINING_WEIGHT
+from sb3_slamirl.policies import CellQ, FailureModel, NextTracked
 
 LAST_DIRECTION, LAST_TURN = OBSERVATION_NAMES.index("odom_direction"), OBSERVATION_NAMES.index("odom_turn")
 TRACKED = OBSERVATION_NAMES.index("tracked_points")
@@ -232,22 +233,67 @@ def test_the_failure_model_learns_which_pairs_lose_the_tracker_and_saves_beside_
         CellQ(cells).failure_probabilities(inputs)
 
 
-def test_the_learnt_planner_prices_what_its_failure_model_predicts_loses_the_tracker():
+def test_next_tracked_draws_the_logged_tracked_points_after_a_step_by_the_count_kept(tmp_path):
+    # Steps keeping 0-9 inliers were followed by 0..90 tracked, steps keeping 100-109 by 200..290, 10 each.
+    kept = np.concatenate([np.arange(10), 100 + np.arange(10)])
+    after = np.concatenate([10.0 * np.arange(10), 200 + 10.0 * np.arange(10)])
+    next_tracked = NextTracked.fit(kept, after, bins=2, levels=(0.25, 0.75))
+    np.testing.assert_array_equal(next_tracked.edges, [np.quantile(kept, 0.5)])
+    np.testing.assert_allclose(next_tracked.draws(np.array([3, 105])), [[22.5, 67.5], [222.5, 267.5]])
+    assert next_tracked.draws(np.zeros((2, 3))).shape == (2, 3, 2)
+    with pytest.raises(ValueError, match="need N finite counts kept"):
+        NextTracked.fit(kept, after[:-1])
+    with pytest.raises(ValueError, match="increasing"):
+        NextTracked([5.0, 5.0], np.zeros((3, 2)))
+    # It saves with the failure model and the Q, and a failure model without it loads as before.
+    features = np.column_stack([np.full(40, 100), np.zeros(40), np.arange(40.0), np.full(40, 0.5), np.full(40, 50)])
+    failure = FailureModel.fit(features, np.arange(40) > 30).with_step_risk(features.reshape(4, 10, 5))
+    assert "failure_next_tracked_edges" not in failure.to_arrays()
+    failure.next_tracked = next_tracked
+    cells = CellDiscretizer(inlier_edges=[100], turn_change_edges_deg=[10], kept_edges=[0.4])
+    loaded = CellQ.load(CellQ(cells, failure=failure).save(tmp_path / "learnt")).failure.next_tracked
+    np.testing.assert_array_equal(loaded.quantiles, next_tracked.quantiles)
+    failure.next_tracked = None
+    assert FailureModel.from_arrays(failure.to_arrays()).next_tracked is None
+
+
+def _priced_planner(seed: int, label) -> SlamSafePlanner:
+    """The learnt planner on an open corner with a Q of zeros (it allows every action) and a failure model fitted to
+    2,000 random pairs of features, failed where ``label(features, rng)``."""
     spec = MapSpec("open", [Wall((0, 0), (10, 0), "poster0"), Wall((10, 0), (10, 10), "poster1")], (0, 10, 0, 10))
     cells = CellDiscretizer(inlier_edges=[100], turn_change_edges_deg=[15], kept_edges=[0.1])
-    # A failure model that knows only the change of turn: every change over 15° loses the tracker.
-    rng = np.random.default_rng(1)
-    tracked, kept = rng.integers(20, 400, 2000), rng.uniform(0, 1, 2000)
+    rng = np.random.default_rng(seed)
+    tracked, kept = rng.integers(1, 400, 2000), rng.uniform(0, 1, 2000)
     features = np.column_stack([tracked, rng.integers(0, 2, 2000), rng.uniform(0, 54, 2000), kept, tracked * kept])
-    failed = (features[:, 2] > 15.0) & (rng.random(2000) < 0.9)
-    failure = FailureModel.fit(features, failed).with_step_risk(features.reshape(40, 50, 5))
-    model = CellQ(cells, failure=failure)  # a Q of zeros: it allows every action
+    failure = FailureModel.fit(features, label(features, rng)).with_step_risk(features.reshape(40, 50, 5))
     actions = ActionTable(np.repeat([1.0, -1.0], 37), np.tile(TURNS_DEG, 2))
     K = np.array([[277.0, 0.0, 160.0], [0.0, 277.0, 120.0], [0.0, 0.0, 1.0]])
-    planner = SlamSafePlanner(
-        spec, (2.0, 8.0), actions, 1.0, model, cells, -1.0, covisibility=CovisibilityPredictor(spec, K, (320, 240)),
+    return SlamSafePlanner(
+        spec, (2.0, 8.0), actions, 1.0, CellQ(cells, failure=failure), cells, -1.0,
+        covisibility=CovisibilityPredictor(spec, K, (320, 240)),
         min_overlap=None, max_turn_change=None, risk_weight=0.0,
     )  # fmt: skip
+
+
+def test_the_look_ahead_prices_later_steps_at_the_tracked_points_a_step_leaves():
+    # A failure model that knows only the tracked points: a frame with fewer than 40 loses the tracker.
+    planner = _priced_planner(2, lambda features, _: features[:, 0] < 40)
+    failure, actions = planner.failure, planner.actions
+    obs, overlap = _obs(tracked=200), np.where(np.arange(len(actions)) % 2 == 0, 10, 150)
+    persisting = planner.next_loss(obs, overlap, None)
+    assert persisting.max() < 0.05  # 200 tracked now: every second step looks safe
+    # After a step keeping fewer than 30, the next frame tracked 5 or 100, equally often; after more, 300.
+    failure.next_tracked = NextTracked(np.array([30.0]), np.array([[5.0, 100.0], [300.0, 300.0]]))
+    drawn = planner.next_loss(obs, overlap, None)
+    few = np.arange(len(actions)) % 2 == 0
+    np.testing.assert_allclose(drawn[~few], persisting[~few], atol=0.02)
+    assert drawn[few].min() > 0.4 and drawn[few].max() < 0.6  # half the draws lose the tracker
+
+
+def test_the_learnt_planner_prices_what_its_failure_model_predicts_loses_the_tracker():
+    # A failure model that knows only the change of turn: every change over 15° loses the tracker.
+    planner = _priced_planner(1, lambda features, rng: (features[:, 2] > 15.0) & (rng.random(2000) < 0.9))
+    spec, model, cells, actions = planner.map_spec, planner.model, planner.discretizer, planner.actions
     obs = _obs(last_direction=1.0, last_turn_deg=-13.5)
     keypoints = np.random.default_rng(0).uniform([20, 20], [300, 220], size=(60, 2))
     pose = np.array([5.0, 2.0, np.radians(60.0)])
@@ -258,6 +304,13 @@ def test_the_learnt_planner_prices_what_its_failure_model_predicts_loses_the_tra
     assert decision.action != decision.preferred and loss[decision.action] < loss[decision.preferred] / 2
     assert "less likely to lose the tracker" in decision.reason, decision.reason
     assert planner.settings()["failure_model"]
+    # Its look-ahead prices the path still to go as it prices each step (PRICED_REMAINING_WEIGHT).
+    weights = []
+    costs = planner.follower.costs
+    planner.follower.costs = lambda *args: weights.append(args[4:]) or costs(*args)
+    planner.act(obs, pose, keypoints)
+    assert (PRICED_REMAINING_WEIGHT,) in weights
+    planner.follower.costs = costs
     # The look-ahead's second steps are priced in the states the first lead to: after a forward step, a
     # forward step whose turn changes it by over 15° is the risky one.
     later = planner.next_loss(obs, planner.predicted_overlap(pose, keypoints), None)

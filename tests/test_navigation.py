@@ -236,6 +236,35 @@ def test_looking_further_with_fewer_allowed_actions_never_costs_less() -> None:
         follower.costs(pose, horizon=0)
     with pytest.raises(ValueError, match="price must be finite, non-negative"):
         follower.costs(pose, price=np.full(n, -1.0))
+    with pytest.raises(ValueError, match=r"remaining_weight must be a finite number >= 1, got 0\.5"):
+        follower.costs(pose, remaining_weight=0.5)
+
+
+def test_the_path_still_to_go_counts_remaining_weight_times() -> None:
+    spec = _two_rooms()
+    follower = WaypointFollower(plan_path(spec, (1.0, 1.0), (8.0, 5.0)), ACTIONS, 1.0, spec)
+    pose = np.array([1.0, 1.0, 0.0])
+    # One step: its distance and misalignment to the look-ahead point count twice, by hand.
+    ends = predict_poses(pose, ACTIONS, 1.0)
+    point, tangent = follower.target(pose, 1.0)
+    misalignment = (1.0 - np.cos(ends[:, 2] - np.arctan2(tangent[1], tangent[0]))) / 2
+    to_point = np.hypot(*(ends[:, :2] - point).T) + 0.5 * misalignment
+    np.testing.assert_allclose(
+        follower.costs(pose, horizon=1, remaining_weight=2.0), follower.costs(pose, horizon=1) + to_point, atol=1e-9
+    )
+    for horizon in (2, 3):
+        plain = follower.costs(pose, horizon=horizon)
+        assert np.array_equal(follower.costs(pose, horizon=horizon, remaining_weight=1.0), plain)
+        weighted = follower.costs(pose, horizon=horizon, remaining_weight=2.0)
+        assert np.all(weighted >= plain - 1e-12)
+    # Down an open hall, a plan that starts by backing away leaves more path to go than one that drives on.
+    hall = MapSpec("hall", [], (0.0, 12.0, 0.0, 4.0))
+    follower = WaypointFollower(plan_path(hall, (1.0, 2.0), (11.0, 2.0)), ACTIONS, 1.0, hall)
+    pose = np.array([2.0, 2.0, 0.0])
+    for horizon in (2, 3):
+        extra = follower.costs(pose, horizon=horizon, remaining_weight=2.0) - follower.costs(pose, horizon=horizon)
+        straight_on = int(np.argmin(follower.costs(pose, horizon=horizon)))
+        assert extra[ACTIONS.directions < 0].min() > extra[straight_on] + 0.5
 
 
 def test_slam_safe_planner_breaks_a_loop_by_trying_another_move(table_one_model: TabularQ) -> None:

@@ -168,10 +168,17 @@ class WaypointFollower:
         return np.where(reached, distance, cost + self.step_length), reached
 
     def _least_step_cost(
-        self, starts: np.ndarray, point: np.ndarray, tangent: np.ndarray, extra: np.ndarray, keep: int = 6
+        self,
+        starts: np.ndarray,
+        point: np.ndarray,
+        tangent: np.ndarray,
+        extra: np.ndarray,
+        keep: int = 6,
+        remaining_weight: float = 1.0,
     ) -> np.ndarray:
         """``min`` over the actions of :meth:`_step_cost`, goal counted (:meth:`_to_go`), plus ``extra``
-        ``(N, n_actions)`` from each of ``starts`` (N, 3), exactly.
+        ``(N, n_actions)`` from each of ``starts`` (N, 3), exactly; the step's distance and misalignment to
+        ``point`` count ``remaining_weight`` times (:meth:`costs`).
 
         Wall checks dominate a look-ahead's cost, and penalties are never negative: the ``keep``
         actions of lowest cost without the walls' penalty are checked first, and a start whose best
@@ -179,7 +186,7 @@ class WaypointFollower:
         Only the other starts get every action checked.
         """
         ends = self._ends(starts)
-        cheap = self._cheap_cost(ends, point, tangent)
+        cheap = remaining_weight * self._cheap_cost(ends, point, tangent)
         distance = self._goal_distance(ends)
         # No wall can make a step cheaper: one within the goal radius costs at least its distance.
         bound = np.where(distance < self.goal_radius, distance, cheap + self.step_length) + extra
@@ -192,7 +199,9 @@ class WaypointFollower:
         unsure = np.flatnonzero(best > bound[rows, order].max(axis=1))
         if len(unsure):
             # Near walls the cheapest few may all be blocked: check three times as many, exactly the same way.
-            best[unsure] = self._least_step_cost(starts[unsure], point, tangent, extra[unsure], 3 * keep)
+            best[unsure] = self._least_step_cost(
+                starts[unsure], point, tangent, extra[unsure], 3 * keep, remaining_weight
+            )
         return best
 
     def _bumped(self, start: np.ndarray, nxt: np.ndarray) -> np.ndarray:
@@ -218,7 +227,12 @@ class WaypointFollower:
         self.bumps.append((float(pose[0]), float(pose[1]), float(u[0]), float(u[1])))
 
     def costs(
-        self, pose: np.ndarray, allowed: np.ndarray | None = None, horizon: int = 2, price: np.ndarray | None = None
+        self,
+        pose: np.ndarray,
+        allowed: np.ndarray | None = None,
+        horizon: int = 2,
+        price: np.ndarray | None = None,
+        remaining_weight: float = 1.0,
     ) -> np.ndarray:
         """Cost of each action from ``pose``: lower is better aligned with the path.
 
@@ -237,10 +251,16 @@ class WaypointFollower:
         :param horizon: steps looked ahead, at least 1.
         :param price: a cost added to each later step, shaped as ``allowed`` (e.g. its expected loss of the
             tracker, in metres of path); non-negative. None: none.
+        :param remaining_weight: cost per metre of the path still to go after the last step (its distance and
+            misalignment to its look-ahead point), at least 1. Where each step is priced by its expected loss,
+            a metre beyond the look-ahead carries a price too: with ``price`` in metres at the rate that makes
+            the safest step's loss cost one step of path, that metre costs 2, not 1.
         :return: shape ``(n_actions,)``.
         """
         if horizon < 1:
             raise ValueError(f"horizon must be at least 1, got {horizon}")
+        if not (np.isfinite(remaining_weight) and remaining_weight >= 1.0):
+            raise ValueError(f"remaining_weight must be a finite number >= 1, got {remaining_weight}")
         pose = np.asarray(pose, dtype=float)
         n = len(self.actions)
         mask = np.ones(n, dtype=bool) if allowed is None else np.asarray(allowed, dtype=bool)
@@ -255,36 +275,48 @@ class WaypointFollower:
             penalty = penalty + price
         targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
         first, cost1 = self._step_cost(pose, *targets[0])
+        if horizon == 1:
+            cost1 = cost1 + (remaining_weight - 1.0) * self._cheap_cost(first, *targets[0])
         cost, reached = self._to_go(first, cost1)
         if horizon > 1:
-            cost = cost + np.where(reached, 0.0, self._continuation_cost(first, np.arange(n), targets[1:], penalty))
+            later = self._continuation_cost(first, np.arange(n), targets[1:], penalty, 6, remaining_weight)
+            cost = cost + np.where(reached, 0.0, later)
         return cost
 
     def _continuation_cost(
-        self, poses: np.ndarray, previous: np.ndarray, targets: list, penalty: np.ndarray, keep: int = 6
+        self,
+        poses: np.ndarray,
+        previous: np.ndarray,
+        targets: list,
+        penalty: np.ndarray,
+        keep: int = 6,
+        remaining_weight: float = 1.0,
     ) -> np.ndarray:
         """Least cost of ``len(targets)`` further steps from each of ``poses`` (N, 3), reached by the
-        actions ``previous`` (N,); ``penalty[a]`` is added to each step after action ``a``.
+        actions ``previous`` (N,); ``penalty[a]`` is added to each step after action ``a``, and the last
+        step's distance to its point counts ``remaining_weight`` times.
 
         Exact branch and bound, as every cost is non-negative: each start's ``keep`` cheapest first
         steps are continued first, and another first step only where it alone costs less than the
         best sequence found.
         """
         if len(targets) == 1:
-            return self._least_step_cost(poses, *targets[0], penalty[previous])
+            return self._least_step_cost(poses, *targets[0], penalty[previous], remaining_weight=remaining_weight)
         ends, cost = self._step_cost(poses, *targets[0])
         cost, reached = self._to_go(ends, cost)
         cost = cost + penalty[previous]
         order = np.argsort(cost, axis=1, kind="stable")
         rows = np.arange(len(poses))[:, None]
         first = order[:, :keep]
-        later = self._continuation_cost(ends[rows, first].reshape(-1, 3), first.reshape(-1), targets[1:], penalty, keep)
+        later = self._continuation_cost(
+            ends[rows, first].reshape(-1, 3), first.reshape(-1), targets[1:], penalty, keep, remaining_weight
+        )
         best = (cost[rows, first] + np.where(reached[rows, first], 0.0, later.reshape(first.shape))).min(axis=1)
         rest = order[:, keep:]
         r, c = np.nonzero(cost[rows, rest] < best[:, None])
         if len(r):
             chosen = rest[r, c]
-            later = self._continuation_cost(ends[r, chosen], chosen, targets[1:], penalty, keep)
+            later = self._continuation_cost(ends[r, chosen], chosen, targets[1:], penalty, keep, remaining_weight)
             np.minimum.at(best, r, cost[r, chosen] + np.where(reached[r, chosen], 0.0, later))
         return best
 

@@ -45,8 +45,15 @@ RISK_WEIGHT = 1.0
 """Metres of path a SLAM-safe decision gives up to take the safest safe action instead of the riskiest
 (:meth:`SlamSafePlanner.risk`); chosen with :data:`MIN_OVERLAP`."""
 
+PRICED_REMAINING_WEIGHT = 2.0
+"""Cost per metre of the path still to go beyond the look-ahead where a failure model prices each step: the
+metre itself, and the price of the loss expected on it. A step's price is its loss probability over
+``step_risk``, the safest step's, in steps of path, so a metre driven at the safest step's risk costs one
+metre more; priced at 1 instead, backing away from a risky stretch looked cheaper than passing it, though the
+route still to go crosses it. Not a tuned constant: 1 + step_risk / step_risk."""
+
 _LAST_DIRECTION, _LAST_TURN = OBSERVATION_NAMES.index("odom_direction"), OBSERVATION_NAMES.index("odom_turn")
-_DELTA_FOV = OBSERVATION_NAMES.index("delta_fov")
+_DELTA_FOV, _TRACKED = OBSERVATION_NAMES.index("delta_fov"), OBSERVATION_NAMES.index("tracked_points")
 # What an action sets in the next observation, known before it is taken (the last-motion fields).
 _MOTION = [OBSERVATION_NAMES.index(name) for name in ("odom_direction", "odom_turn", "odom_distance", "bumped")]
 
@@ -283,14 +290,25 @@ class SlamSafePlanner(RegularPlanner):
         self, observation: np.ndarray, overlap: np.ndarray | None, overlap_after: np.ndarray | None
     ) -> np.ndarray:
         """The failure model's probability that each second step loses the tracker, ``(n_actions, n_actions)``,
-        row ``a`` after ``a``, in the states :meth:`next_safe` predicts (its inputs as there).
+        row ``a`` after ``a``, in the states :meth:`next_safe` predicts (its inputs as there). Where the failure
+        model knows the next frame's tracked points after a step (``next_tracked``), the probability is the mean
+        over its equally likely draws given the count the first step keeps, not at today's tracked points.
 
         :raises RuntimeError: on a planner whose model has no failure model.
         """
         if self.failure is None:
             raise RuntimeError(f"the {self.name} planner's model has no failure model")
-        inputs = self._after_inputs(self._predicted_states(observation, overlap), overlap_after)
-        return np.asarray(self.model.failure_probabilities(inputs), dtype=float)
+        predicted = self._predicted_states(observation, overlap)
+        if self.failure.next_tracked is None:
+            return np.asarray(self.model.failure_probabilities(self._after_inputs(predicted, overlap_after)))
+        tracked = np.round(observation_vector(observation)[_TRACKED] * FOV_CAP)
+        kept = np.minimum(np.zeros(len(self.actions)) if overlap is None else overlap, tracked)
+        draws = self.failure.next_tracked.draws(kept)  # (n_actions, K): row a after action a
+        loss = np.zeros((len(self.actions),) * 2)
+        for draw in draws.T:
+            predicted[:, _TRACKED] = draw / FOV_CAP
+            loss += np.asarray(self.model.failure_probabilities(self._after_inputs(predicted, overlap_after)))
+        return loss / draws.shape[1]
 
     def _predicted_states(self, observation: np.ndarray, overlap: np.ndarray | None) -> np.ndarray:
         """The observation each action leads to, as :meth:`next_safe` predicts it: ``(n_actions, n_fields)``."""
@@ -393,7 +411,8 @@ class SlamSafePlanner(RegularPlanner):
         With a failure model, an action's cost adds its predicted loss probability over the failure model's
         ``step_risk``, in steps, and so does each later step of the look-ahead (:meth:`next_loss`): a metre
         more of path is a step more, which costs the loss probability of the safest action, so the cheapest
-        plan is the one expected to lose the tracker least."""
+        plan is the one expected to lose the tracker least. The path still to go beyond the look-ahead is
+        priced the same way (:data:`PRICED_REMAINING_WEIGHT`)."""
         later = None  # the look-ahead's later steps' expected losses, at the first step's price
         if self.look_ahead:
             # Plan as if every later step must be safe too, from the state its motion leads to: a
@@ -405,9 +424,11 @@ class SlamSafePlanner(RegularPlanner):
                 first = np.flatnonzero(is_safe)
                 after = self.covisibility.predict_after(pose, keypoints, self.actions, self.step_length, first)
             allowed = self.next_safe(observation, overlap, after)
+            remaining = 1.0
             if loss is not None:
                 later = self.step_length * self.next_loss(observation, overlap, after) / self.failure.step_risk
-            priced = self.follower.costs(pose, allowed, self.detour_horizon, later)
+                remaining = PRICED_REMAINING_WEIGHT
+            priced = self.follower.costs(pose, allowed, self.detour_horizon, later, remaining)
         else:
             priced = self.follower.costs(pose)  # the regular planner's ranking: the paper's best-aligned detour
         repeat = self._repeat_penalty(pose) if self.loop_memory else 0.0
