@@ -74,7 +74,13 @@ class NextTracked:
         if kept.shape != after.shape or not len(kept) or not (np.isfinite(kept).all() and np.isfinite(after).all()):
             raise ValueError(f"need N finite counts kept and N tracked after, got {kept.shape} and {after.shape}")
         edges = np.unique(np.quantile(kept, np.linspace(0.0, 1.0, bins + 1)[1:-1]))
-        bin_of = np.searchsorted(edges, kept, side="right")
+        while True:
+            bin_of = np.searchsorted(edges, kept, side="right")
+            empty = np.flatnonzero(np.bincount(bin_of, minlength=len(edges) + 1) == 0)
+            if not len(empty):
+                break
+            # Ties (many steps keeping none) leave a bin empty: merge it into the bin above (the top one, below).
+            edges = np.delete(edges, min(int(empty[0]), len(edges) - 1))
         return cls(edges, np.array([np.quantile(after[bin_of == b], levels) for b in range(len(edges) + 1)]))
 
     def draws(self, kept: Any) -> np.ndarray:

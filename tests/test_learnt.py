@@ -241,6 +241,10 @@ def test_next_tracked_draws_the_logged_tracked_points_after_a_step_by_the_count_
     np.testing.assert_array_equal(next_tracked.edges, [np.quantile(kept, 0.5)])
     np.testing.assert_allclose(next_tracked.draws(np.array([3, 105])), [[22.5, 67.5], [222.5, 267.5]])
     assert next_tracked.draws(np.zeros((2, 3))).shape == (2, 3, 2)
+    # Most steps keeping none: the quantile edges tie at 0, and no bin is left empty.
+    ties = NextTracked.fit(np.r_[np.zeros(15), 1.0 + np.arange(5)], np.arange(20.0), bins=4, levels=(0.5,))
+    np.testing.assert_array_equal(ties.edges, [0.25])  # the quantiles 0, 0 and 0.25: the bin below 0 is merged
+    np.testing.assert_allclose(ties.draws(np.array([0, 3])), [[7.0], [17.0]])
     with pytest.raises(ValueError, match="need N finite counts kept"):
         NextTracked.fit(kept, after[:-1])
     with pytest.raises(ValueError, match="increasing"):
