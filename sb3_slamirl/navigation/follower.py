@@ -138,12 +138,17 @@ class WaypointFollower:
         return penalty + COLLISION_PENALTY * (self._bumped(start, ends) & (penalty < COLLISION_PENALTY))
 
     def _step_cost(
-        self, start: np.ndarray, point: np.ndarray, tangent: np.ndarray, actions: np.ndarray | slice = slice(None)
+        self,
+        start: np.ndarray,
+        point: np.ndarray,
+        tangent: np.ndarray,
+        actions: np.ndarray | slice = slice(None),
+        weight: float = 1.0,
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Poses after each of ``actions`` (default all) from ``start`` and their cost: distance to ``point``,
-        heading misalignment with ``tangent``, and a penalty for an arc that meets a wall."""
+        """Poses after each of ``actions`` (default all) from ``start`` and their cost: distance to ``point`` and
+        heading misalignment with ``tangent`` (``weight`` times), and a penalty for an arc that meets a wall."""
         ends = self._ends(start, actions)
-        return ends, self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends, actions)
+        return ends, weight * self._cheap_cost(ends, point, tangent) + self._wall_penalty(start, ends, actions)
 
     def _goal_distance(self, ends: np.ndarray) -> np.ndarray:
         goal = self.path.goal
@@ -274,9 +279,7 @@ class WaypointFollower:
                                  f"shape {price.shape}")  # fmt: skip
             penalty = penalty + price
         targets = [self.target(pose, float(k)) for k in range(1, horizon + 1)]
-        first, cost1 = self._step_cost(pose, *targets[0])
-        if horizon == 1:
-            cost1 = cost1 + (remaining_weight - 1.0) * self._cheap_cost(first, *targets[0])
+        first, cost1 = self._step_cost(pose, *targets[0], weight=remaining_weight if horizon == 1 else 1.0)
         cost, reached = self._to_go(first, cost1)
         if horizon > 1:
             later = self._continuation_cost(first, np.arange(n), targets[1:], penalty, 6, remaining_weight)

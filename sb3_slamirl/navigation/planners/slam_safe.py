@@ -298,17 +298,16 @@ class SlamSafePlanner(RegularPlanner):
         """
         if self.failure is None:
             raise RuntimeError(f"the {self.name} planner's model has no failure model")
-        predicted = self._predicted_states(observation, overlap)
+        inputs = self._after_inputs(self._predicted_states(observation, overlap), overlap_after)
         if self.failure.next_tracked is None:
-            return np.asarray(self.model.failure_probabilities(self._after_inputs(predicted, overlap_after)))
+            return np.asarray(self.model.failure_probabilities(inputs), dtype=float)
         tracked = np.round(observation_vector(observation)[_TRACKED] * FOV_CAP)
         kept = np.minimum(np.zeros(len(self.actions)) if overlap is None else overlap, tracked)
-        draws = self.failure.next_tracked.draws(kept)  # (n_actions, K): row a after action a
-        loss = np.zeros((len(self.actions),) * 2)
-        for draw in draws.T:
-            predicted[:, _TRACKED] = draw / FOV_CAP
-            loss += np.asarray(self.model.failure_probabilities(self._after_inputs(predicted, overlap_after)))
-        return loss / draws.shape[1]
+        draws = self.failure.next_tracked.draws(kept).T  # (K, n_actions): draw k of the frame after action a
+        each = np.repeat(inputs[None], len(draws), axis=0)
+        each[..., _TRACKED] = draws / FOV_CAP
+        loss = np.asarray(self.model.failure_probabilities(each.reshape(-1, inputs.shape[1])), dtype=float)
+        return loss.reshape(len(draws), *inputs.shape[:1], -1).mean(axis=0)
 
     def _predicted_states(self, observation: np.ndarray, overlap: np.ndarray | None) -> np.ndarray:
         """The observation each action leads to, as :meth:`next_safe` predicts it: ``(n_actions, n_fields)``."""
